@@ -22,7 +22,7 @@ def read_layouts(path: str | os.PathLike) -> list[Layout]:
         raise LayoutError(f"{path}: cannot read: {e}") from None
     if path.suffix == ".jsonl":
         layouts = []
-        for lineno, line in enumerate(text.splitlines(), start=1):
+        for lineno, line in enumerate(text.split("\n"), start=1):
             if line.strip():
                 layouts.append(parse_layout_text(line, f"{path}:{lineno}"))
         if not layouts:
@@ -43,4 +43,10 @@ def layouts_to_text(layouts: Iterable[Layout], jsonl: bool) -> str:
 def write_layouts(path: str | os.PathLike, layouts: Iterable[Layout]) -> None:
     """Write atomically: an existing file is replaced only once the new one is complete."""
     path = Path(path)
-    atomic_write_text(path, layouts_to_text(layouts, jsonl=path.suffix == ".jsonl"))
+    text = layouts_to_text(layouts, jsonl=path.suffix == ".jsonl")
+    if path.is_dir():
+        raise LayoutError(f"{path}: cannot write, it is a folder")
+    try:
+        atomic_write_text(path, text)
+    except OSError as e:
+        raise LayoutError(f"{path}: cannot write: {e.strerror or e}") from None

@@ -13,6 +13,7 @@ Conventions used everywhere in hide:
 from __future__ import annotations
 
 import json
+import math
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -160,6 +161,13 @@ def bfs_distances(free: np.ndarray, source: tuple[int, ...]) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- parsing
+def _positive_finite(x: float) -> bool:
+    try:
+        return math.isfinite(float(x)) and x > 0
+    except OverflowError:  # an integer too large for a float
+        return False
+
+
 def layout_from_dict(obj: Any, where: str) -> Layout:
     """Validate and build a layout from a parsed JSON object. `where` names the file (and line) in errors."""
     if not isinstance(obj, dict):
@@ -177,7 +185,7 @@ def layout_from_dict(obj: Any, where: str) -> Layout:
         raise LayoutError(f"{where}: field 'family': {family!r} is not one of {', '.join(FAMILIES)}")
     bs = obj["block_size"]
     if (not isinstance(bs, list) or len(bs) != 3 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in bs)
-            or not all(x > 0 for x in bs)):
+            or not all(_positive_finite(x) for x in bs)):
         raise LayoutError(f"{where}: field 'block_size': must be three positive numbers")
     ms = obj["max_steps"]
     if not isinstance(ms, int) or isinstance(ms, bool) or ms <= 0:
@@ -205,7 +213,9 @@ def layout_from_dict(obj: Any, where: str) -> Layout:
         for i, row in enumerate(sl):
             if width is None:
                 width = len(row)
-            if len(row) != width or len(row) == 0:
+            if len(row) == 0:
+                raise LayoutError(f"{where}: field '{label}': row {i} is empty")
+            if len(row) != width:
                 raise LayoutError(f"{where}: field '{label}': ragged rows (row {i} has {len(row)} cells, expected {width})")
             for j, ch in enumerate(row):
                 if ch not in _ALLOWED:

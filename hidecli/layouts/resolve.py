@@ -16,19 +16,37 @@ def load_layouts(ref: "str | os.PathLike | Layout | list[Layout]") -> list[Layou
     if isinstance(ref, Layout):
         return [ref]
     if isinstance(ref, list):
+        if not ref:
+            raise LayoutError("an empty list of layouts")
         return list(ref)
-    from hidecli.layouts.named import NAMED, named_layout  # local import: named builds on the model
+    from hidecli.layouts.named import named_layout  # local import: named builds on the model
+
+    path = layout_file(ref)
+    return [named_layout(str(ref))] if path is None else read_layouts(path)
+
+
+def layout_file(ref: "str | os.PathLike") -> Path | None:
+    """Where `ref` is read from: None for a named layout (which takes precedence), else the file.
+
+    A bare stem (`random-500`) is a file shipped in `layouts/`; a bare file name with its suffix
+    (`random-500.jsonl`) is looked up in the current folder, then in `layouts/`; anything else is a path.
+    """
+    from hidecli.layouts.named import NAMED
 
     s = str(ref)
     if s in NAMED:
-        return [named_layout(s)]
-    for suffix in (".json", ".jsonl"):
-        shipped = LAYOUTS_DIR / f"{s}{suffix}"
-        if "/" not in s and shipped.exists():
-            return read_layouts(shipped)
+        return None
     p = Path(s)
+    bare = p.name == s and s not in ("", ".", "..")
+    if bare and p.suffix not in (".json", ".jsonl"):
+        for suffix in (".json", ".jsonl"):
+            shipped = LAYOUTS_DIR / f"{s}{suffix}"
+            if shipped.is_file():
+                return shipped
     if p.exists():
-        return read_layouts(p)
+        return p
+    if bare and (LAYOUTS_DIR / s).is_file():
+        return LAYOUTS_DIR / s
     raise LayoutError(f"{s}: not a named layout, a shipped layout file or an existing path "
                       f"(named: {', '.join(sorted(NAMED))})")
 
