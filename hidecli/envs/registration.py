@@ -34,6 +34,10 @@ def register_envs() -> None:
     for env_id, entry in _ENTRY_POINTS.items():
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=entry, disable_env_checker=False)
+    # The reacher with one box obstacle in its workspace (blocked map cells found by collision checks).
+    if "hide/Reacher3DObstacle-v0" not in gym.registry:
+        gym.register(id="hide/Reacher3DObstacle-v0", entry_point=_ENTRY_POINTS["hide/Reacher3D-v0"],
+                     kwargs={"obstacles": "one-box"}, disable_env_checker=False)
 
 
 def env_class(agent: str):
