@@ -1,0 +1,88 @@
+"""Planner update speed: the fast path against the plain-autograd reference, in the same run.
+
+One update = TD loss (online propagation with gradient, target propagation, windows at s and s',
+greedy a') + backward + Adam step + soft target update, at batch 1024 on 24 x 24 maps, K = 35
+(exactly 35 steps: ``converge=False``). Two batches: every transition with its own (map, goal) pair,
+and 200 distinct pairs. The fast path de-duplicates pairs and uses the custom propagation Function; the
+reference propagates every transition with plain autograd (``F.max_pool2d`` + ``torch.where``). Both
+share the p-network, the window network and the loss code, and produce the same gradients
+(``tests/test_planning_grad.py``).
+
+Timings alternate fast / reference and report medians; the ratio is the median of the per-round
+ratios. It runs twice: with the learned window (its CNN, identical and equally costly in both paths, runs
+at s and s') and with a fixed 5 x 5 window, which isolates the value-propagation part. Run: ``.venv/bin/python benchmarks/planner_update.py [--threads 1] [--rounds 7]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import torch
+
+from hidecli.planning import Planner, PlannerConfig, PlannerLearner
+
+
+def random_batch(rng: np.random.Generator, B: int, pairs: int, size: int = 24) -> dict:
+    """B transitions over `pairs` distinct random (map, goal) pairs: 30 % walls, fenced."""
+    occ = (rng.random((pairs, size, size)) > 0.3).astype(np.float32)
+    occ[:, 0, :] = occ[:, -1, :] = occ[:, :, 0] = occ[:, :, -1] = 0
+    goal = np.zeros_like(occ)
+    for n in range(pairs):
+        free = np.argwhere(occ[n] > 0)
+        goal[n][tuple(free[rng.integers(len(free))])] = 1
+    which = rng.integers(0, pairs, B)
+    which[:pairs] = np.arange(pairs)
+    agent = np.empty((B, 2))
+    for b in range(B):
+        free = np.argwhere(occ[which[b]] > 0)
+        agent[b] = free[rng.integers(len(free))] + rng.random(2)
+    action = np.round(rng.normal(size=(B, 2)) * 2) + 0.5 - (agent % 1)
+    nxt = np.clip(agent + rng.normal(size=(B, 2)), 0, size - 1e-3)
+    return {"maps": np.stack([occ[which], goal[which]], 1), "agent": agent.astype(np.float32),
+            "action": action.astype(np.float32), "reward": -np.ones(B, np.float32),
+            "next_agent": nxt.astype(np.float32), "done": (rng.random(B) < 0.1).astype(np.float32)}
+
+
+def measure(batch: dict, rounds: int, window: str) -> dict:
+    torch.manual_seed(0)
+    learner = PlannerLearner(Planner(PlannerConfig(K=35, converge=False, window=window)))
+    fast_t, ref_t = [], []
+    learner.update(batch, fast=True)   # warm-up (allocations, workspace)
+    learner.update(batch, fast=False)
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        learner.update(batch, fast=True)
+        t1 = time.perf_counter()
+        learner.update(batch, fast=False)
+        t2 = time.perf_counter()
+        fast_t.append(t1 - t0)
+        ref_t.append(t2 - t1)
+    return {"fast_ms": 1e3 * statistics.median(fast_t), "ref_ms": 1e3 * statistics.median(ref_t),
+            "ratio": statistics.median(r / f for f, r in zip(fast_t, ref_t)),
+            "ratio_of_medians": statistics.median(ref_t) / statistics.median(fast_t)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--rounds", type=int, default=7)
+    ap.add_argument("--batch", type=int, default=1024)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    rng = np.random.default_rng(0)
+    print(f"planner update, batch {args.batch}, 24x24, K=35, torch {torch.__version__}, "
+          f"{args.threads} thread(s), {args.rounds} rounds (medians)")
+    batches = {pairs: random_batch(rng, args.batch, pairs) for pairs in (args.batch, 200)}
+    for window, label in (("learned", "learned window (HiDe)"), ("5", "fixed 5x5 window (no window CNN)")):
+        print(f" {label}:")
+        for pairs, batch in batches.items():
+            r = measure(batch, args.rounds, window)
+            print(f"  {pairs:5d} distinct pairs: fast {r['fast_ms']:7.1f} ms   reference {r['ref_ms']:7.1f} ms"
+                  f"   speed-up {r['ratio']:5.1f}x (ratio of medians {r['ratio_of_medians']:.1f}x)")
+
+
+if __name__ == "__main__":
+    main()

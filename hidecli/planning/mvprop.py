@@ -1,0 +1,375 @@
+"""MVProp value propagation (SPEC §4), in the log (max-plus) domain, with a fast custom backward.
+
+The authors' update (reference facts §3.1), with ``r = -(1 - goal)`` and a learned propagation map
+``p = sigmoid(conv3(ReLU(conv3(grid))))``, is ``v <- max(v, r + p * (maxpool3(v) - r))`` repeated K times,
+starting from ``v = r``. Writing ``u = 1 + v`` it is ``u <- max(u, p * maxpool3(u))`` away from the goal
+and ``u = 1`` at the goal, so in the log domain ``w = log(1 + v)``::
+
+    w_0 = 0 at the goal, -inf elsewhere;      w_t = max(w_{t-1}, log p + maxpool3(w_{t-1}))
+
+``w`` is the best sum of ``log p`` over paths of at most t steps (8-connected in 2-D, 26 in 3-D, as the
+3 x 3 (x 3) pooling is). ``exp(w) - 1`` is exactly the authors' ``v``, but ``w`` itself never saturates:
+far from the goal it keeps ordering cells by (learned) distance, where float32 ``v`` rounds to -1
+(reference facts §8, fault 6). ``log p`` comes straight from ``logsigmoid`` so it is never -inf.
+
+Two implementations of the same function:
+
+* :func:`propagate_reference` -- plain autograd, one map per sample, ``F.max_pool`` on ``(N, 1, *S)``
+  tensors and ``torch.where`` for the update. This is the reference the fast version is tested and
+  benchmarked against.
+* :func:`propagate` -- :class:`MaxPlusPropagation`, a ``torch.autograd.Function`` whose forward runs
+  without a graph on a channels-last ``(*S, N)`` layout with shifted ``torch.maximum`` calls, keeping the
+  history of ``w``; its backward follows, from every cell that receives gradient, the single winning
+  neighbour back in time (each ``w_t`` depends on exactly one ``w_{t-1}`` cell plus one ``log p`` term).
+
+Tie rules (shared, so the gradients are identical): within the 3 x 3 (x 3) window the winner is the
+*first* maximum in row-major window order (what ``F.max_pool2d/3d`` picks on CPU), and a cell is updated
+only if the candidate is *strictly* larger than its current value (``torch.where(cand > w, cand, w)``).
+
+``converge=True`` keeps iterating after K steps while any value still changes (at most one step per
+map cell), so maps larger than K cells from the goal still get finite, ordered values everywhere.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import threading
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+NEG_INF = float("-inf")
+
+
+# ----------------------------------------------------------------------------- propagation map p
+class PropagationNet(nn.Module):
+    """``log p = logsigmoid(conv3(ReLU(conv3(occupancy))))``, 1 -> 1 channel, size-preserving padding.
+
+    Initialisation follows the authors (reference facts §3.1): weights U(0, 0.5), PyTorch default biases.
+    """
+
+    def __init__(self, ndim: int = 2):
+        super().__init__()
+        if ndim not in (2, 3):
+            raise ValueError(f"ndim must be 2 or 3, got {ndim}")
+        conv = nn.Conv2d if ndim == 2 else nn.Conv3d
+        self.ndim = ndim
+        self.conv1 = conv(1, 1, 3, padding=1)
+        self.conv2 = conv(1, 1, 3, padding=1)
+        with torch.no_grad():
+            self.conv1.weight.uniform_(0.0, 0.5)
+            self.conv2.weight.uniform_(0.0, 0.5)
+
+    @torch.no_grad()
+    def set_prior(self, p_free: float = 0.8, p_wall: float = 1e-3) -> "PropagationNet":
+        """Set the weights so that ``p`` is exactly ``p_free`` on free and ``p_wall`` on wall cells.
+
+        A known-good starting point (or a fixed, hand-set planner for tests and baselines).
+        """
+        logit = lambda p: math.log(p) - math.log1p(-p)
+        for conv in (self.conv1, self.conv2):
+            conv.weight.zero_()
+        centre = (0, 0) + (1,) * self.ndim
+        self.conv1.weight[centre] = 1.0
+        self.conv1.bias.zero_()
+        self.conv2.weight[centre] = logit(p_free) - logit(p_wall)
+        self.conv2.bias.fill_(logit(p_wall))
+        return self
+
+    def forward(self, occupancy: torch.Tensor) -> torch.Tensor:
+        """``occupancy`` (N, *S), 1 free / 0 wall -> ``log p`` (N, *S)."""
+        h = F.relu(self._conv(self.conv1, occupancy))
+        return F.logsigmoid(self._conv(self.conv2, h))
+
+    def _conv(self, conv: nn.Module, x: torch.Tensor) -> torch.Tensor:
+        # The same 1 -> 1 convolution, run as a depthwise convolution over a (1, N, *S) tensor: on CPU
+        # that is ~20x faster than the (N, 1, *S) layout, and exactly equal.
+        N = x.shape[0]
+        fn = F.conv2d if self.ndim == 2 else F.conv3d
+        weight = conv.weight.expand(N, *conv.weight.shape[1:])
+        return fn(x.unsqueeze(0), weight, conv.bias.expand(N), padding=1, groups=N)[0]
+
+
+def initial_values(goal: torch.Tensor) -> torch.Tensor:
+    """``w_0``: 0 at the goal cell(s) (goal one-hot > 0.5), -inf elsewhere."""
+    return torch.where(goal > 0.5, torch.zeros((), dtype=torch.float32),
+                       torch.full((), NEG_INF, dtype=torch.float32))
+
+
+# ----------------------------------------------------------------------------- reference (autograd)
+def propagate_reference(logp: torch.Tensor, goal: torch.Tensor, iterations: int) -> torch.Tensor:
+    """Plain-autograd max-plus propagation: ``logp``, ``goal`` (N, *S) -> ``w`` (N, *S).
+
+    Exactly ``iterations`` steps (use :func:`count_iterations` to match a ``converge=True`` run).
+    """
+    ndim = logp.dim() - 1
+    pool = F.max_pool2d if ndim == 2 else F.max_pool3d
+    w = initial_values(goal)
+    lp = logp.unsqueeze(1)
+    w = w.unsqueeze(1)
+    for _ in range(iterations):
+        cand = lp + pool(w, 3, 1, 1)
+        w = torch.where(cand > w, cand, w)
+    return w.squeeze(1)
+
+
+def propagate_linear_reference(p: torch.Tensor, goal: torch.Tensor, iterations: int) -> torch.Tensor:
+    """The authors' linear-domain MVProp (``v`` in [-1, 0]); saturates in float32. For comparison only."""
+    ndim = p.dim() - 1
+    pool = F.max_pool2d if ndim == 2 else F.max_pool3d
+    r = -(1.0 - (goal > 0.5).float()).unsqueeze(1)
+    pp = p.unsqueeze(1)
+    v = r
+    for _ in range(iterations):
+        v = torch.maximum(v, r + pp * (pool(v, 3, 1, 1) - r))
+    return v.squeeze(1)
+
+
+# ----------------------------------------------------------------------------- fast version
+def _offsets(ndim: int) -> list[tuple[int, ...]]:
+    """Window offsets in row-major order (the order max pooling scans, so first-max ties agree)."""
+    return list(itertools.product((-1, 0, 1), repeat=ndim))
+
+
+class _Workspace:
+    """A small pool of padded history buffers, reused between calls (large fresh allocations page-fault).
+
+    A buffer is taken by a forward and given back by its backward; one whose backward never runs is
+    simply freed. Buffers keep their -inf border, only the interior is ever written.
+    """
+
+    def __init__(self, max_bytes: int = 768 << 20):
+        self.max_bytes = max_bytes
+        self.free: list[torch.Tensor] = []
+        self.lock = threading.Lock()
+
+    def take(self, shape: tuple[int, ...]) -> torch.Tensor:
+        with self.lock:
+            for i, buf in enumerate(self.free):
+                if tuple(buf.shape) == shape:
+                    return self.free.pop(i)
+        return torch.full(shape, NEG_INF, dtype=torch.float32)
+
+    def give(self, buf: torch.Tensor) -> None:
+        with self.lock:
+            self.free.append(buf)
+            total = sum(b.numel() * 4 for b in self.free)
+            while self.free and total > self.max_bytes:
+                total -= self.free.pop(0).numel() * 4
+
+
+_WORKSPACE = _Workspace()
+_CHUNK = 36  # history steps per buffer (K = 35 -> one buffer)
+
+
+def _step(P: torch.Tensor, P_inner: torch.Tensor, lp: torch.Tensor, out: torch.Tensor,
+          bufs: list[torch.Tensor]) -> None:
+    """One propagation step on one chunk, channels-last.
+
+    ``P`` (*(S+2), n) holds ``w_{t-1}`` with a -inf border (``P_inner`` its interior view); ``lp``
+    (*S, n); writes ``w_t`` into ``out`` (a (*S, n) view, the interior of the next padded buffer). The
+    3 x 3 (x 3) max is separable: one 3-wide ``amax`` over an unfolded view per axis.
+    """
+    cur = P
+    for ax, buf in enumerate(bufs):
+        torch.amax(cur.unfold(ax, 3, 1), dim=-1, out=buf)
+        cur = buf
+    cur.add_(lp)
+    torch.maximum(P_inner, cur, out=out)
+
+
+def _scratch(shape: tuple[int, ...], ndim: int) -> list[torch.Tensor]:
+    """Buffers for the separable pooling: after axis k, axes <= k are unpadded."""
+    bufs = []
+    s = list(shape)
+    for ax in range(ndim):
+        s[ax] -= 2
+        bufs.append(torch.empty(s, dtype=torch.float32))
+    return bufs
+
+
+_CHECK_FROM = 12  # look for a fixed point every 2nd step from here (maps converge in ~15-30 steps)
+_CHUNK_FLOATS = 100_000  # one chunk's padded map stack: ~400 KB, so a step's working set stays in L2
+
+
+def _chunking(N: int, P: int) -> tuple[int, int]:
+    """(number of chunks C, maps per chunk n) with C * n >= N."""
+    most = max(1, min(N, _CHUNK_FLOATS // P))
+    C = -(-N // most)
+    return C, -(-N // C)
+
+
+class _History:
+    """Padded per-step values, ``view(t)`` is (C, *(S+2), n) holding ``w_t`` (for the backward)."""
+
+    def __init__(self, shape: tuple[int, ...]):
+        self.shape = shape
+        self.blocks: list[torch.Tensor] = []
+
+    def view(self, t: int) -> torch.Tensor:
+        while t // _CHUNK >= len(self.blocks):
+            self.blocks.append(_WORKSPACE.take((_CHUNK,) + self.shape))
+        return self.blocks[t // _CHUNK][t % _CHUNK]
+
+    def release(self) -> None:
+        for b in self.blocks:
+            _WORKSPACE.give(b)
+        self.blocks = []
+
+
+def _forward_values(logp: torch.Tensor, goal: torch.Tensor, iterations: int, converge: bool,
+                    max_iterations: int | None, keep_history: bool):
+    """Run the propagation chunk by chunk (each chunk runs all its steps while it sits in cache).
+
+    Returns ``(w (N, *S), history or None, steps per chunk (C,) list, n per chunk)``. A chunk stops at
+    a fixed point (``w_t == w_{t-1}``): every later step would keep every cell, so stopping changes
+    neither the values nor the gradients.
+    """
+    ndim = logp.dim() - 1
+    N = logp.shape[0]
+    S = tuple(logp.shape[1:])
+    padS = tuple(s + 2 for s in S)
+    C, n = _chunking(N, _numel(padS))
+    extra = C * n - N
+    lp = logp.detach().float()
+    w0 = initial_values(goal)
+    if extra:
+        lp = torch.cat([lp, lp.new_zeros((extra,) + S)])
+        w0 = torch.cat([w0, w0.new_full((extra,) + S, NEG_INF)])
+    # (C, n, *S) -> (C, *S, n)
+    lp = lp.view(C, n, *S).movedim(1, -1).contiguous()
+    w0 = w0.view(C, n, *S).movedim(1, -1)
+    inner = tuple(slice(1, -1) for _ in range(ndim))
+    limit = max_iterations if max_iterations is not None else max(iterations, _numel(S))
+    total = max(iterations, limit) if converge else iterations
+    bufs = _scratch(padS + (n,), ndim)
+    out = torch.empty((C,) + S + (n,), dtype=torch.float32)
+    hist = _History((C,) + padS + (n,)) if keep_history else None
+    if not keep_history:
+        ping = [torch.full(padS + (n,), NEG_INF), torch.full(padS + (n,), NEG_INF)]
+    steps = []
+    for c in range(C):
+        slot = (lambda t: hist.view(t)[c]) if keep_history else (lambda t: ping[t % 2])
+        cur = slot(0)
+        cur_inner = cur[inner]
+        cur_inner.copy_(w0[c])
+        lpc = lp[c]
+        t = 0
+        while t < total:
+            nxt = slot(t + 1)
+            nxt_inner = nxt[inner]
+            _step(cur, cur_inner, lpc, nxt_inner, bufs)
+            t += 1
+            # whole padded buffers (contiguous; equal -inf borders) compare fastest
+            if (t >= iterations or (t >= _CHECK_FROM and t % 2 == 0)) and torch.equal(nxt, cur):
+                cur, cur_inner = nxt, nxt_inner
+                break
+            cur, cur_inner = nxt, nxt_inner
+        out[c] = cur_inner
+        steps.append(t)
+    w = out.movedim(-1, 1).reshape(C * n, *S)[:N].contiguous()
+    return w, hist, steps, n
+
+
+def _numel(S) -> int:
+    n = 1
+    for s in S:
+        n *= s
+    return n
+
+
+def count_iterations(logp: torch.Tensor, goal: torch.Tensor, iterations: int, converge: bool = True,
+                     max_iterations: int | None = None) -> int:
+    """The number of steps :func:`propagate` takes with these arguments (for matching the reference)."""
+    with torch.no_grad():
+        return max(_forward_values(logp, goal, iterations, converge, max_iterations, keep_history=False)[2])
+
+
+class MaxPlusPropagation(torch.autograd.Function):
+    """``w = propagate(logp)``; gradient with respect to ``logp`` only (``goal`` is data)."""
+
+    @staticmethod
+    def forward(ctx, logp, goal, iterations, converge, max_iterations):
+        with torch.no_grad():
+            w, hist, steps, n = _forward_values(logp, goal, iterations, converge, max_iterations,
+                                                keep_history=ctx.needs_input_grad[0])
+        ctx.hist, ctx.steps, ctx.n = hist, steps, n
+        ctx.save_for_backward(logp)
+        return w
+
+    @staticmethod
+    def backward(ctx, grad_w):
+        (logp,) = ctx.saved_tensors
+        hist, ctx.hist = ctx.hist, None
+        try:
+            grad = _trace_back(hist, logp.detach(), grad_w, ctx.steps, ctx.n)
+        finally:
+            hist.release()
+        return grad, None, None, None, None
+
+
+def _trace_back(hist: _History, logp, grad_w, steps: list[int], n: int):
+    """Follow each cell with nonzero gradient back along its single winning path.
+
+    Flat indices into one step's history ``(C, *(S+2), n)``: ``q = (c * P + padded_pos) * n + j``.
+    """
+    N = logp.shape[0]
+    S = tuple(logp.shape[1:])
+    ndim = len(S)
+    g = grad_w.reshape(N, -1)
+    nz = (g != 0).nonzero()
+    if nz.numel() == 0 or max(steps) == 0:
+        return torch.zeros_like(logp)
+    n_idx, cell = nz[:, 0], nz[:, 1]
+    val = g[n_idx, cell].float()
+    padS = tuple(s + 2 for s in S)
+    P = _numel(padS)
+    C = len(steps)
+    pstride = [1] * ndim
+    for ax in range(ndim - 2, -1, -1):
+        pstride[ax] = pstride[ax + 1] * padS[ax + 1]
+    ppos = torch.zeros_like(cell)
+    rem = cell
+    for ax in range(ndim - 1, -1, -1):
+        ppos = ppos + (rem % S[ax] + 1) * pstride[ax]
+        rem = rem // S[ax]
+    chunk, j = n_idx // n, n_idx % n
+    q = (chunk * P + ppos) * n + j
+    offs = _offsets(ndim)
+    off_n = torch.tensor([sum(o * st for o, st in zip(off, pstride)) * n for off in offs])
+    centre = offs.index((0,) * ndim)
+    # log p in the same padded layout, so one index reads both the history and log p
+    lp = logp.detach().float()
+    if C * n > N:
+        lp = torch.cat([lp, lp.new_zeros((C * n - N,) + S)])
+    lp_pad = torch.zeros((C,) + padS + (n,), dtype=torch.float32)
+    lp_pad[(slice(None),) + tuple(slice(1, -1) for _ in range(ndim))] = lp.view(C, n, *S).movedim(1, -1)
+    lp_pad = lp_pad.reshape(-1)
+    steps_q = torch.tensor(steps)[chunk] if len(set(steps)) > 1 else None
+    visited, updated = [], []
+    for t in range(max(steps), 0, -1):
+        nb = hist.view(t - 1).view(-1)[q.unsqueeze(1) + off_n]   # (Q, 3^ndim)
+        mx, arg = nb.max(dim=1)                                     # first max on ties
+        upd = (lp_pad[q] + mx) > nb[:, centre]
+        if steps_q is not None:
+            upd &= steps_q >= t                                     # that chunk had stopped
+        visited.append(q)
+        updated.append(upd)
+        q = q + off_n[arg] * upd
+    grad_pad = torch.zeros_like(lp_pad)
+    grad_pad.index_add_(0, torch.cat(visited), torch.cat(updated).float() * val.repeat(len(updated)))
+    grad = grad_pad.view((C,) + padS + (n,))[(slice(None),) + tuple(slice(1, -1) for _ in range(ndim))]
+    grad = grad.movedim(-1, 1).reshape(C * n, *S)[:N]
+    return grad.contiguous().to(logp.dtype)
+
+
+def propagate(logp: torch.Tensor, goal: torch.Tensor, iterations: int = 35, converge: bool = False,
+              max_iterations: int | None = None) -> torch.Tensor:
+    """Fast max-plus propagation: ``logp``, ``goal`` (N, *S) -> ``w`` (N, *S) (log of 1 + value).
+
+    Differentiable with respect to ``logp``. ``converge`` keeps stepping after ``iterations`` until
+    nothing changes (bounded by ``max_iterations``, default the number of cells).
+    """
+    return MaxPlusPropagation.apply(logp, goal, int(iterations), bool(converge), max_iterations)

@@ -1,0 +1,316 @@
+"""The HiDe planning policy (SPEC §4): MVProp values, an attention window, the arg-max subgoal.
+
+Inputs (map coordinates, docs/ARCHITECTURE.md): ``maps`` (B, C >= 2, *S) float, channel 0 occupancy
+(1 free / 0 wall), channel 1 the goal one-hot (a channel 2 agent image, as in the environment's ``map``
+observation, is ignored); ``agent`` (B, ndim), the continuous agent position in index order, cell
+``(i, j)`` spanning ``[i, i+1) x [j, j+1)``.
+
+Output of :meth:`Planner.act`: the centre of the chosen cell, relative to the agent (in map cells) or,
+with ``relative=False`` (HiDe-A), absolute. The authors returned the cell's corner (reference facts §8,
+fault 5); here it is always a centre, and always a free cell.
+
+Subgoal choice: the arg-max of the log value ``w = log(1 + V)`` over the cells that are inside the window
+*and* free (occupancy > 0.5). Ties go to the cell whose centre is nearest to the agent, then to the
+lowest flat (row-major) index. If the window holds no free cell, the agent's own cell is chosen. Cells
+the propagation has not reached (``-inf``) tie with each other, so a planner with no information stays
+put instead of jumping to the map corner (fault 6).
+
+Windows: ``"learned"`` (the Gaussian of :mod:`hidecli.planning.window`) or a fixed square of 3, 5 or 9
+cells per side around the agent's cell (the paper's HiDe-3x3/5x5/9x9 ablations). Windows are computed on
+a block of cells around the agent that provably holds every cell of the window (``window.Box``), so
+their cost does not grow with the map.
+
+Nothing depends on the map size: one planner runs on 24 x 24, on the 300 %-scaled maze and on 9 x 9.
+With ``converge=True`` (default) the propagation goes on past K while any value changes, so values reach
+agents more than K cells from the goal; ``converge=False`` is exactly the authors' K steps.
+
+Typical use::
+
+    planner = Planner(PlannerConfig(window="learned"))
+    subgoal = planner.act(obs["map"], agent_position)          # (ndim,) or (B, ndim), map cells
+    # saving: planner.state_dict() (plain tensors) + planner.config.to_dict()
+    # loading: Planner(PlannerConfig.from_dict(d)).load_state_dict(tensors)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+from hidecli.errors import HideError
+from hidecli.planning import mvprop
+from hidecli.planning.window import (Box, WindowNet, correlations, distances2, make_box, square_mask,
+                                     straight_through_mask, window_input, window_radius, window_scores)
+
+WINDOWS = ("learned", "3", "5", "9")
+
+
+@dataclass
+class PlannerConfig:
+    """Everything that defines a planner's shape and behaviour (saved with its weights)."""
+
+    ndim: int = 2
+    """Map dimension: 2 (mazes, arm) or 3 (reacher)."""
+    K: int = 35
+    """Value-propagation steps (appendix B.4.1)."""
+    converge: bool = True
+    """Keep propagating past K while values still change, so maps wider than K cells work."""
+    window: str = "learned"
+    """'learned' (Gaussian window) or '3' / '5' / '9' (fixed square window, the ablations)."""
+    relative: bool = True
+    """Subgoals relative to the agent (HiDe); False returns absolute cell centres (HiDe-A)."""
+    horizon: int = 40
+    """H: the subgoal horizon; Q = H * masked value, in [-H, 0]."""
+    window_crop: int = 5
+    """Side of the value-map crop the window network sees (0: the whole map)."""
+    mask_temperature: float = 1.0
+    """Temperature of the soft mask whose gradient the straight-through estimator uses."""
+
+    def __post_init__(self):
+        if self.ndim not in (2, 3):
+            raise HideError(f"planner config: ndim must be 2 or 3, got {self.ndim!r}")
+        self.window = str(self.window)
+        if self.window not in WINDOWS:
+            raise HideError(f"planner config: window must be one of {', '.join(WINDOWS)}, got {self.window!r}")
+        if int(self.K) < 1:
+            raise HideError(f"planner config: K must be >= 1, got {self.K!r}")
+        if int(self.horizon) < 1:
+            raise HideError(f"planner config: horizon must be >= 1, got {self.horizon!r}")
+        if int(self.window_crop) < 0:
+            raise HideError(f"planner config: window_crop must be >= 0, got {self.window_crop!r}")
+        self.K, self.horizon, self.window_crop = int(self.K), int(self.horizon), int(self.window_crop)
+        self.mask_temperature = float(self.mask_temperature)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "PlannerConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise HideError(f"planner config: unknown field(s) {', '.join(unknown)}")
+        return cls(**d)
+
+
+class Plan(NamedTuple):
+    """What :meth:`Planner.plan` computes (torch tensors, batch first)."""
+
+    subgoal: torch.Tensor      # (B, ndim) relative (or absolute) cell centre, map cells
+    cell: torch.Tensor         # (B, ndim) long, the chosen cell
+    window: torch.Tensor       # (B, *S) bool, the window mask
+    log_value: torch.Tensor    # (B, *S) w = log(1 + V)
+    sigma: torch.Tensor | None  # (B, ndim) window scales (learned window only)
+    rho: torch.Tensor | None    # (B, n_rho) window correlations (learned window only)
+
+
+class Window(NamedTuple):
+    """A batch of windows on a block of cells around each agent (:class:`~hidecli.planning.window.Box`)."""
+
+    box: Box
+    mask: torch.Tensor            # (B, box cells) bool, the hard window
+    scores: torch.Tensor | None   # (B, box cells) log density - log mean density (learned window)
+    sigma: torch.Tensor | None    # (B, ndim)
+    corr: torch.Tensor | None     # (B, n_rho) network outputs (see window.cholesky_factor)
+
+
+def unflatten(idx: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
+    """Flat row-major indices (B,) -> cells (B, ndim)."""
+    out = []
+    for s in reversed(shape):
+        out.append(idx % s)
+        idx = idx // s
+    return torch.stack(out[::-1], 1)
+
+
+def agent_cells(agent: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
+    """``floor(agent)`` clipped into the map, (B, ndim) long."""
+    hi = torch.tensor(shape, dtype=torch.long) - 1
+    return torch.minimum(torch.clamp(torch.floor(agent).long(), min=0), hi)
+
+
+_HASH: dict[int, torch.Tensor] = {}
+
+
+def unique_pairs(maps: torch.Tensor, pair=None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Distinct (occupancy, goal) pairs: ``reps`` (N,) indices into the batch and ``inverse`` (B,).
+
+    ``pair`` (B,) integer ids from the caller (e.g. a replay buffer's episode and goal) skip the
+    hashing; equal ids must mean equal maps and goals. Otherwise the two channels are hashed by a random
+    projection and every group is checked for exact equality (falling back to an exact sort).
+    """
+    B = maps.shape[0]
+    if pair is not None:
+        ids = torch.as_tensor(np.asarray(pair) if not torch.is_tensor(pair) else pair).long().view(B)
+        _, inverse = torch.unique(ids, return_inverse=True)
+    else:
+        rows = maps[:, :2].detach().float().reshape(B, -1)
+        D = rows.shape[1]
+        if D not in _HASH:
+            _HASH[D] = torch.rand(D, 2, generator=torch.Generator().manual_seed(D)) + 0.5
+        h = (rows @ _HASH[D]).contiguous().view(torch.int64).view(B)  # two float32 hashes as one key
+        _, inverse = torch.unique(h, return_inverse=True)
+        reps = _first_index(inverse, B)
+        if not torch.equal(rows[reps[inverse]], rows):  # a collision: exact and slower
+            arr = np.ascontiguousarray(rows.numpy())
+            view = arr.view(np.dtype((np.void, arr.dtype.itemsize * D))).ravel()
+            inverse = torch.from_numpy(np.unique(view, return_inverse=True)[1].reshape(-1)).long()
+    return _first_index(inverse, B), inverse
+
+
+def _first_index(inverse: torch.Tensor, B: int) -> torch.Tensor:
+    N = int(inverse.max()) + 1 if B else 0
+    return torch.full((N,), B, dtype=torch.long).scatter_reduce(0, inverse, torch.arange(B), "amin")
+
+
+class Planner(nn.Module):
+    """The learned HiDe planner. ``state_dict()`` holds plain tensors; the config goes alongside it."""
+
+    def __init__(self, config: PlannerConfig | None = None, **overrides):
+        super().__init__()
+        if config is None:
+            config = PlannerConfig(**overrides)
+        elif overrides:
+            config = PlannerConfig(**{**config.to_dict(), **overrides})
+        self.config = config
+        self.prop = mvprop.PropagationNet(config.ndim)
+        self.window_net = WindowNet(config.ndim, config.window_crop) if config.window == "learned" else None
+
+    # ------------------------------------------------------------------ pieces (used by the learner)
+    def _split(self, maps: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if maps.dim() != self.config.ndim + 2 or maps.shape[1] < 2:
+            raise HideError(f"planner: maps must be (B, >=2, *S) with {self.config.ndim} spatial dims, "
+                            f"got shape {tuple(maps.shape)}")
+        return maps[:, 0].float(), maps[:, 1].float()
+
+    def log_values(self, maps: torch.Tensor, pair=None, fast: bool = True, pairs=None):
+        """Log values per distinct pair: ``w`` (N, *S), ``inverse`` (B,) mapping samples to pairs.
+
+        ``pair``: optional ids (see :func:`unique_pairs`); ``pairs``: an already computed
+        ``unique_pairs`` result. ``fast=False`` is the plain-autograd reference: one propagation per
+        sample, no de-duplication.
+        """
+        occ, goal = self._split(maps)
+        cfg = self.config
+        if fast:
+            reps, inverse = pairs if pairs is not None else unique_pairs(maps, pair)
+            logp = self.prop(occ[reps])
+            w = mvprop.propagate(logp, goal[reps], cfg.K, cfg.converge)
+            return w, inverse
+        logp = self.prop(occ)
+        steps = mvprop.count_iterations(logp, goal, cfg.K, cfg.converge) if cfg.converge else cfg.K
+        w = mvprop.propagate_reference(logp, goal, steps)
+        return w, torch.arange(maps.shape[0])
+
+    def window_params(self, w_pairs: torch.Tensor, inverse: torch.Tensor, agent: torch.Tensor):
+        """Learned window: ``sigma`` (B, ndim) and correlation outputs (B, n_rho) at these positions."""
+        shape = tuple(w_pairs.shape[1:])
+        x = window_input(w_pairs, inverse, agent_cells(agent, shape), self.config.window_crop)
+        return self.window_net(x)
+
+    def window(self, w_pairs: torch.Tensor, inverse: torch.Tensor, agent: torch.Tensor,
+               local: bool = True) -> Window:
+        """The window of each sample at ``agent`` (B, ndim), on a block of cells around the agent
+        that holds every cell that can be in it (see :func:`window_radius`); ``local=False``
+        computes it on the whole map (the plain reference)."""
+        shape = tuple(w_pairs.shape[1:])
+        agent = agent.float()
+        cell = agent_cells(agent, shape)
+        whole = max(shape)
+        if self.window_net is None:
+            size = int(self.config.window)
+            box = make_box(cell, shape, size // 2 if local else whole)
+            return Window(box, square_mask(cell, box, size), None, None, None)
+        sigma, corr = self.window_params(w_pairs, inverse, agent)
+        box = make_box(cell, shape, window_radius(agent, shape, sigma, corr) if local else whole)
+        scores = window_scores(agent, shape, sigma, corr, box)
+        return Window(box, scores >= 0, scores, sigma, corr)
+
+    def mask_at(self, win: Window, cell: torch.Tensor) -> torch.Tensor:
+        """The window at global cells (B, ndim): (B,) float; straight-through (hard value, soft
+        gradient) for a learned window. Cells outside the block are outside the window (gradient 0)."""
+        idx, inside = win.box.local(cell)
+        if win.scores is None:
+            return (win.mask.gather(1, idx.unsqueeze(1)).squeeze(1) & inside).float()
+        s = win.scores.gather(1, idx.unsqueeze(1)).squeeze(1)
+        return straight_through_mask(s, self.config.mask_temperature) * inside.float()
+
+    @staticmethod
+    def select(w_pairs: torch.Tensor, free_pairs: torch.Tensor, inverse: torch.Tensor, win: Window,
+               agent: torch.Tensor) -> torch.Tensor:
+        """The greedy cell (B, ndim) long; see the module docstring for the tie and fallback rules.
+
+        ``w_pairs``, ``free_pairs`` (N, *S): log values and occupancy per pair; ``inverse`` (B,).
+        """
+        box = win.box
+        shape = tuple(w_pairs.shape[1:])
+        agent = agent.float()
+        idx = inverse.unsqueeze(1) * box.flat.new_tensor(w_pairs[0].numel()) + box.flat
+        w = torch.take(w_pairs.detach().contiguous(), idx)
+        cand = win.mask & (torch.take(free_pairs.contiguous(), idx) > 0.5)
+        none = ~cand.any(dim=1)
+        if bool(none.any()):
+            own, _ = box.local(agent_cells(agent, shape))
+            own_m = torch.zeros_like(cand)
+            own_m[torch.arange(cand.shape[0]), own] = True
+            cand = torch.where(none.unsqueeze(1), own_m, cand)
+        score = torch.where(cand, w, torch.full((), float("-inf")))
+        best = score.max(dim=1, keepdim=True).values
+        tie = cand & (score == best)
+        d2 = torch.where(tie, distances2(agent, box), torch.full((), float("inf")))
+        return box.origin + unflatten(d2.argmin(dim=1), box.size)
+
+    # ------------------------------------------------------------------ policy
+    @torch.no_grad()
+    def plan(self, maps, agent, pair=None, values=None) -> Plan:
+        """Batched greedy planning on torch tensors (see :class:`Plan`).
+
+        ``values``: an earlier ``log_values(...)`` result ``(w (N, *S), inverse (B,))`` for these maps
+        (e.g. cached per episode: the values depend only on the map and goal), skipping propagation.
+        """
+        maps = torch.as_tensor(maps, dtype=torch.float32)
+        agent = torch.as_tensor(agent, dtype=torch.float32)
+        shape = tuple(maps.shape[2:])
+        w, inverse = values if values is not None else self.log_values(maps, pair)
+        free = maps.new_zeros((w.shape[0],) + shape)
+        free[inverse] = maps[:, 0]
+        win = self.window(w, inverse, agent)
+        cell = self.select(w, free, inverse, win, agent)
+        centre = cell.float() + 0.5
+        subgoal = centre - agent if self.config.relative else centre
+        rho = correlations(win.sigma, win.corr) if win.sigma is not None else None
+        return Plan(subgoal, cell, win.box.scatter(win.mask, shape), w[inverse], win.sigma, rho)
+
+    def act(self, maps, agent, explore_noise: float = 0.0, rng: np.random.Generator | None = None,
+            random_prob: float = 0.0) -> np.ndarray:
+        """Subgoals for a batch (or one unbatched map/position): (B, ndim) float64, map cells.
+
+        ``explore_noise``: Gaussian noise with std ``explore_noise * S_i / 2`` per axis (the authors'
+        ``noise * subgoal half-range``, 0.05 in SPEC §6); ``random_prob``: probability of a uniformly
+        random point of the map instead. Noisy subgoals are clipped into the map.
+        """
+        maps_t = torch.as_tensor(np.asarray(maps) if not torch.is_tensor(maps) else maps, dtype=torch.float32)
+        ag = (agent.detach().double().numpy() if torch.is_tensor(agent) else np.asarray(agent, np.float64))
+        single = maps_t.dim() == self.config.ndim + 1
+        if single:
+            maps_t, ag = maps_t.unsqueeze(0), ag[None]
+        shape = np.array(maps_t.shape[2:], dtype=np.float64)
+        plan = self.plan(maps_t, torch.from_numpy(ag).float())
+        if not (explore_noise > 0 or random_prob > 0):  # exactly Plan.subgoal
+            out = plan.subgoal.double().numpy()
+            return out[0] if single else out
+        absolute = plan.cell.double().numpy() + 0.5
+        rng = rng if rng is not None else np.random.default_rng()
+        if explore_noise > 0:
+            absolute = absolute + rng.normal(size=absolute.shape) * explore_noise * shape / 2
+        if random_prob > 0:
+            pick = rng.random(absolute.shape[0]) < random_prob
+            absolute[pick] = rng.random((int(pick.sum()), absolute.shape[1])) * shape
+        absolute = np.clip(absolute, 0.0, shape - 1e-6)
+        out = absolute - ag if self.config.relative else absolute
+        return out[0] if single else out

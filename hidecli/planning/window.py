@@ -1,0 +1,331 @@
+"""The attention window (SPEC §4): a Gaussian centred on the agent whose covariance a small CNN predicts.
+
+Network (appendix B.4.1, made size-independent): the value map and the agent's one-hot image, cropped to
+a ``crop``-cell cube around the agent's cell (0 = the whole map), go through three 32-channel 3 x 3 (x 3)
+convolutions interleaved with 2 x 2 (x 2) max pooling (ceil mode, so any size works) and ReLU, then a
+global max pooling, two fully connected layers of 64 with ReLU, and a linear head giving ``ndim`` scales
+``sigma = softplus(.) + 0.01`` and ``ndim (ndim - 1) / 2`` correlation outputs (``tanh``).
+
+* Value feature: ``tanh(w - w_agent)`` with ``w = log(1 + V)`` the log-domain value and ``w_agent`` the
+  value of the agent's cell. It is the value map re-expressed relative to the agent, so it neither
+  saturates nor changes meaning on big maps; cells outside the map count as -1. It is detached: the TD
+  loss trains the window through the mask, not through its input.
+* Crop: only the neighbourhood matters for a window a few cells wide, and the crop makes the network's
+  cost independent of the map size (a full 24 x 24 map costs ~6x more per update). ``crop=0`` feeds the
+  whole map (the paper's literal design; still any size thanks to the global pooling).
+* Covariance: ``Sigma = D R D``, ``D = diag(sigma)``, with the correlation matrix built through its
+  Cholesky factor ``R = L L^T`` (rows of ``L`` have unit norm; a C-vine / partial-correlation
+  parameterisation). In 2-D that is exactly ``rho = tanh(o)``. In 3-D the outputs are ``rho_12``,
+  ``rho_13`` (true correlations) and the partial correlation ``rho_23|1``, so ``Sigma`` is positive
+  definite for any network output; all tanh outputs are clamped to +-0.99 to keep it well conditioned.
+* Mask: cells whose density (at the cell centre) is at least the mean density over the map. The hard
+  threshold has zero gradient, so :func:`straight_through_mask` uses the hard mask forward and the
+  gradient of ``sigmoid((log pdf - log mean pdf) / temperature)`` backward.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+RHO_MAX = 0.99
+
+
+class WindowNet(nn.Module):
+    """Predicts the Gaussian window's scales and correlations from a cropped value map."""
+
+    def __init__(self, ndim: int = 2, crop: int = 5, channels: int = 32, hidden: int = 64):
+        super().__init__()
+        if ndim not in (2, 3):
+            raise ValueError(f"ndim must be 2 or 3, got {ndim}")
+        conv = nn.Conv2d if ndim == 2 else nn.Conv3d
+        self.ndim = ndim
+        self.crop = int(crop)
+        self.conv1 = conv(2, channels, 3, padding=1)
+        self.conv2 = conv(channels, channels, 3, padding=1)
+        self.conv3 = conv(channels, channels, 3, padding=1)
+        self.fc1 = nn.Linear(channels, hidden)
+        self.fc2 = nn.Linear(hidden, hidden)
+        self.n_rho = ndim * (ndim - 1) // 2
+        self.head = nn.Linear(hidden, ndim + self.n_rho)
+        with torch.no_grad():  # start near the authors' effective window: sigma ~ 0.7, rho ~ 0
+            self.head.weight.mul_(0.1)
+            self.head.bias.zero_()
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``x`` (B, 2, *C) -> ``sigma`` (B, ndim), ``corr`` (B, n_rho) in (-0.99, 0.99)."""
+        pool = F.max_pool2d if self.ndim == 2 else F.max_pool3d
+        x = x.contiguous(memory_format=torch.channels_last if self.ndim == 2 else torch.channels_last_3d)
+        h = F.relu(pool(self.conv1(x), 2, ceil_mode=True))
+        h = F.relu(pool(self.conv2(h), 2, ceil_mode=True))
+        h = self.conv3(h).flatten(2).amax(dim=2)
+        h = F.relu(self.fc2(F.relu(self.fc1(h))))
+        out = self.head(h)
+        sigma = F.softplus(out[:, : self.ndim]) + 0.01
+        corr = torch.tanh(out[:, self.ndim:]).clamp(-RHO_MAX, RHO_MAX)
+        return sigma, corr
+
+
+def window_input(w_pairs: torch.Tensor, inverse: torch.Tensor, agent_cell: torch.Tensor,
+                 crop: int) -> torch.Tensor:
+    """Build the network input from log values.
+
+    ``w_pairs`` (N, *S) log values per distinct pair (any ``-inf``), ``inverse`` (B,) the pair of each
+    sample, ``agent_cell`` (B, ndim) long, inside the map. Returns (B, 2, *C) with ``C = crop`` (or
+    ``S`` for ``crop=0``): ``tanh(w - w_agent)`` (-1 outside the map or where unreachable) and the
+    agent's one-hot image.
+    """
+    B = inverse.shape[0]
+    shape = tuple(w_pairs.shape[1:])
+    ndim = len(shape)
+    w_pairs = w_pairs.detach()
+    wa = w_pairs.reshape(w_pairs.shape[0], -1)[inverse, _flat(agent_cell, shape)].view(B, *([1] * ndim))
+    bshape = (B,) + (1,) * ndim
+    if crop and crop > 0:
+        r = crop // 2
+        padded = F.pad(w_pairs, (r, crop - 1 - r) * ndim, value=float("-inf"))
+        ar = torch.arange(crop)
+        idx = [agent_cell[:, ax].view(bshape) + ar.view(*([1] * (ax + 1)), crop, *([1] * (ndim - ax - 1)))
+               for ax in range(ndim)]
+        w_c = padded[(inverse.view(bshape), *idx)]
+        onehot = torch.zeros_like(w_c)
+        onehot[(slice(None),) + (r,) * ndim] = 1.0
+    else:
+        w_c = w_pairs[inverse]
+        onehot = torch.zeros_like(w_c).reshape(B, -1)
+        onehot.scatter_(1, _flat(agent_cell, shape).unsqueeze(1), 1.0)
+        onehot = onehot.view_as(w_c)
+    feat = torch.nan_to_num(torch.tanh(w_c - wa), nan=-1.0)  # nan: -inf - (-inf)
+    return torch.stack([feat, onehot], dim=1)
+
+
+def _flat(cell: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
+    idx = torch.zeros(cell.shape[0], dtype=torch.long)
+    for ax, s in enumerate(shape):
+        idx = idx * s + cell[:, ax]
+    return idx
+
+
+def cholesky_factor(sigma: torch.Tensor, corr: torch.Tensor) -> torch.Tensor:
+    """The lower-triangular ``C`` with ``Sigma = C C^T`` (B, ndim, ndim); see the module docstring."""
+    B, ndim = sigma.shape
+    if ndim == 2:
+        r12 = corr[:, 0]
+        row0 = torch.stack([torch.ones_like(r12), torch.zeros_like(r12)], 1)
+        row1 = torch.stack([r12, torch.sqrt(1 - r12 ** 2)], 1)
+        L = torch.stack([row0, row1], 1)
+    else:
+        r12, r13, p23 = corr[:, 0], corr[:, 1], corr[:, 2]
+        z = torch.zeros_like(r12)
+        s12, s13 = torch.sqrt(1 - r12 ** 2), torch.sqrt(1 - r13 ** 2)
+        row0 = torch.stack([torch.ones_like(r12), z, z], 1)
+        row1 = torch.stack([r12, s12, z], 1)
+        row2 = torch.stack([r13, p23 * s13, s13 * torch.sqrt(1 - p23 ** 2)], 1)
+        L = torch.stack([row0, row1, row2], 1)
+    return sigma.unsqueeze(2) * L
+
+
+def covariance(sigma: torch.Tensor, corr: torch.Tensor) -> torch.Tensor:
+    """``Sigma`` (B, ndim, ndim), symmetric positive definite."""
+    C = cholesky_factor(sigma, corr)
+    return C @ C.transpose(1, 2)
+
+
+def correlations(sigma: torch.Tensor, corr: torch.Tensor) -> torch.Tensor:
+    """The pairwise correlations of ``Sigma`` (B, n_rho), in (1,2), (1,3), (2,3) order."""
+    cov = covariance(sigma, corr)
+    ndim = sigma.shape[1]
+    out = []
+    for i in range(ndim):
+        for j in range(i + 1, ndim):
+            out.append(cov[:, i, j] / (sigma[:, i] * sigma[:, j]))
+    return torch.stack(out, 1)
+
+
+def log_density(points: torch.Tensor, mean: torch.Tensor, sigma: torch.Tensor,
+                corr: torch.Tensor) -> torch.Tensor:
+    """Gaussian log pdf at ``points`` (M, ndim) for each of B Gaussians (``mean`` (B, ndim)) -> (B, M)."""
+    C = cholesky_factor(sigma, corr)
+    d = points.unsqueeze(0) - mean.unsqueeze(1)
+    quad = _quad([d[..., i] for i in range(sigma.shape[1])], C)
+    logdet = 2 * torch.log(torch.diagonal(C, dim1=1, dim2=2)).sum(1)
+    return -0.5 * quad - 0.5 * (logdet + sigma.shape[1] * math.log(2 * math.pi)).unsqueeze(1)
+
+
+def _quad(d: list[torch.Tensor], C: torch.Tensor) -> torch.Tensor:
+    """``d^T (C C^T)^-1 d`` by forward substitution; ``d`` per axis, broadcastable, batch first."""
+    ys = []
+    for i in range(len(d)):
+        acc = d[i]
+        for j in range(i):
+            acc = acc - _bc(C[:, i, j], ys[j]) * ys[j]
+        ys.append(acc / _bc(C[:, i, i], acc))
+    quad = ys[0] * ys[0]
+    for y in ys[1:]:
+        quad = quad + y * y
+    return quad
+
+
+def _bc(v: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    return v.view(-1, *([1] * (like.dim() - 1)))
+
+
+def cell_centres(shape: tuple[int, ...]) -> torch.Tensor:
+    """Centres of all cells (M, ndim) in flat (row-major) order."""
+    axes = [torch.arange(s, dtype=torch.float32) + 0.5 for s in shape]
+    return torch.stack(torch.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(shape))
+
+
+def _axis_offsets(agent: torch.Tensor, shape: tuple[int, ...]) -> list[torch.Tensor]:
+    """Per axis, cell centre minus agent coordinate, shaped to broadcast to (B, *S)."""
+    B, ndim = agent.shape
+    d = []
+    for ax, s in enumerate(shape):
+        view = [1] * ndim
+        view[ax] = s
+        c = torch.arange(s, dtype=torch.float32) + 0.5
+        d.append(c.view(1, *view) - agent[:, ax].view(B, *([1] * ndim)))
+    return d
+
+
+class Box(NamedTuple):
+    """A per-sample axis-aligned block of cells around the agent, inside the map (same size for all).
+
+    ``origin`` (B, ndim) long: global index of the block's first cell; ``size``: cells per axis;
+    ``coords``: per axis, global indices shaped to broadcast to (B, *size).
+    """
+
+    origin: torch.Tensor
+    size: tuple[int, ...]
+    coords: tuple[torch.Tensor, ...]
+    flat: torch.Tensor  # (B, cells) row-major index of each box cell in the map
+
+    @property
+    def cells(self) -> int:
+        n = 1
+        for s in self.size:
+            n *= s
+        return n
+
+    def gather(self, values: torch.Tensor, index: torch.Tensor | None = None) -> torch.Tensor:
+        """``values`` (B or N, *S) -> (B, cells); ``index`` (B,) picks rows (e.g. the pair of each sample)."""
+        B = self.origin.shape[0]
+        rows = index if index is not None else torch.arange(B)
+        M = values[0].numel()
+        return torch.take(values.contiguous(), rows.unsqueeze(1) * M + self.flat)
+
+    def local(self, cell: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Global cells (B, ndim) -> (flat index in the box (B,), whether inside the box (B,))."""
+        loc = cell - self.origin
+        size = torch.tensor(self.size)
+        inside = ((loc >= 0) & (loc < size)).all(dim=1)
+        loc = torch.minimum(loc.clamp(min=0), size - 1)
+        idx = torch.zeros(cell.shape[0], dtype=torch.long)
+        for ax, s in enumerate(self.size):
+            idx = idx * s + loc[:, ax]
+        return idx, inside
+
+    def scatter(self, values: torch.Tensor, shape: tuple[int, ...], fill=False) -> torch.Tensor:
+        """(B, cells) -> (B, *S), ``fill`` elsewhere."""
+        B = self.origin.shape[0]
+        out = torch.full((B, *shape), fill, dtype=values.dtype)
+        rows = torch.arange(B).view(B, *([1] * len(shape)))
+        out[(rows, *self.coords)] = values.view(B, *self.size)
+        return out
+
+
+def make_box(agent_cell: torch.Tensor, shape: tuple[int, ...], radius: int) -> Box:
+    """The block covering every cell within ``radius`` (per axis) of the agent's cell, clipped to the
+    map; where it would cross the map edge it is shifted inwards, so all its cells are map cells."""
+    B, ndim = agent_cell.shape
+    size = tuple(min(2 * radius + 1, s) for s in shape)
+    hi = torch.tensor([s - L for s, L in zip(shape, size)])
+    origin = torch.minimum((agent_cell - radius).clamp(min=0), hi)
+    coords = []
+    for ax, L in enumerate(size):
+        view = [1] * ndim
+        view[ax] = L
+        coords.append(origin[:, ax].view(B, *([1] * ndim)) + torch.arange(L).view(1, *view))
+    flat = coords[0]
+    for ax in range(1, ndim):
+        flat = flat * shape[ax] + coords[ax]
+    return Box(origin, size, tuple(coords), flat.reshape(B, -1))
+
+
+def window_radius(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tensor,
+                  corr: torch.Tensor) -> int:
+    """A radius (cells, for the whole batch) outside which no cell can matter to the window.
+
+    Cells whose ``-quad/2`` is more than ``cut = log(M) + 18`` below that of the agent's own cell lie
+    below the mean density and change the mean by less than float32 resolution, so they are left out.
+    They satisfy ``|d|^2 > lambda_max * (quad_own + 2 cut)``.
+    """
+    with torch.no_grad():
+        M = 1
+        for s in shape:
+            M *= s
+        cut = math.log(M) + 18.0
+        C = cholesky_factor(sigma, corr)
+        cov = C @ C.transpose(1, 2)
+        if cov.shape[1] == 2:  # exact largest eigenvalue
+            a, b, c = cov[:, 0, 0], cov[:, 0, 1], cov[:, 1, 1]
+            lam = (a + c) / 2 + torch.sqrt(((a - c) / 2) ** 2 + b * b)
+        else:  # Gershgorin bound
+            lam = cov.abs().sum(dim=2).max(dim=1).values
+        own = torch.floor(agent) + 0.5
+        quad_own = _quad([(own - agent)[:, ax] for ax in range(agent.shape[1])], C)
+        r = torch.sqrt(lam * (quad_own + 2 * cut)).max()
+        return int(math.ceil(float(r))) + 1
+
+
+def window_scores(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tensor,
+                  corr: torch.Tensor, box: Box | None = None) -> torch.Tensor:
+    """``log pdf - log mean pdf`` at cell centres, (B, M) or (B, box cells); the window is ``>= 0``.
+
+    The normalising constant cancels, so only the quadratic form is needed, built by broadcasting
+    per-axis offsets. The mean is over the map's M cells; with a ``box`` (:func:`window_radius`) the
+    cells outside it are left out of the sum, which changes it by less than float32 resolution.
+    """
+    B, ndim = sigma.shape
+    if box is None:
+        d = _axis_offsets(agent, shape)
+    else:
+        d = [(c.float() + 0.5) - agent[:, ax].view(B, *([1] * ndim)) for ax, c in enumerate(box.coords)]
+    lq = (-0.5 * _quad(d, cholesky_factor(sigma, corr))).reshape(B, -1)
+    top = lq.detach().max(dim=1, keepdim=True).values
+    lse = top + torch.log(torch.exp((lq - top).clamp(min=-80.0)).sum(dim=1, keepdim=True))
+    M = 1
+    for s in shape:
+        M *= s
+    return lq - (lse - math.log(M))
+
+
+def straight_through_mask(scores: torch.Tensor, temperature: float = 1.0) -> torch.Tensor:
+    """Hard ``scores >= 0`` forward, the gradient of ``sigmoid(scores / temperature)`` backward."""
+    hard = (scores >= 0).to(scores.dtype)
+    soft = torch.sigmoid(scores / temperature)
+    return hard + (soft - soft.detach())
+
+
+def square_mask(agent_cell: torch.Tensor, box: Box, size: int) -> torch.Tensor:
+    """Fixed ``size``^ndim window around the agent's cell, on the box: (B, box cells) bool."""
+    r = size // 2
+    m = None
+    for ax, c in enumerate(box.coords):
+        inside = (c - agent_cell[:, ax].view(-1, *([1] * len(box.size)))).abs() <= r
+        m = inside if m is None else m & inside
+    return m.reshape(agent_cell.shape[0], -1)
+
+
+def distances2(agent: torch.Tensor, box: Box) -> torch.Tensor:
+    """Squared distance from each box cell's centre to the agent, (B, box cells)."""
+    B, ndim = agent.shape
+    out = None
+    for ax, c in enumerate(box.coords):
+        d = (c.float() + 0.5) - agent[:, ax].view(B, *([1] * ndim))
+        out = d * d if out is None else out + d * d
+    return out.reshape(B, -1)

@@ -1,0 +1,129 @@
+"""The learned attention window: covariance, mask semantics, gradient and training, any map size."""
+
+import copy
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from hidecli.planning import Planner, PlannerConfig, PlannerLearner
+from hidecli.planning.planner import agent_cells
+from hidecli.planning.window import (cell_centres, correlations, covariance, log_density, make_box,
+                                     straight_through_mask, window_radius, window_scores)
+from test_planning_helpers import one_torch_thread, maps_of, random_grid  # noqa: F401
+
+
+def test_covariance_positive_definite_3d_and_rho_is_tanh_in_2d():
+    torch.manual_seed(0)
+    sigma = torch.nn.functional.softplus(torch.randn(500, 3) * 3) + 0.01
+    corr = torch.tanh(torch.randn(500, 3) * 5).clamp(-0.99, 0.99)  # includes near +-1 extremes
+    cov = covariance(sigma, corr)
+    assert torch.allclose(cov, cov.transpose(1, 2))
+    assert (torch.linalg.eigvalsh(cov.double())[:, 0] > 0).all()
+    assert torch.allclose(torch.diagonal(cov, dim1=1, dim2=2), sigma ** 2, rtol=1e-5)
+    r = correlations(sigma, corr)
+    assert torch.allclose(r[:, :2], corr[:, :2], atol=1e-5)  # rho_12, rho_13 are the outputs
+    s2, c2 = sigma[:, :2], corr[:, :1]
+    assert torch.allclose(correlations(s2, c2), c2, atol=1e-6)  # 2-D: rho = tanh(o) exactly
+
+
+def test_mask_keeps_cells_at_or_above_mean_density_and_box_is_exact():
+    torch.manual_seed(1)
+    shape = (24, 24)
+    B = 64
+    agent = torch.rand(B, 2) * 24
+    sigma = torch.rand(B, 2) * 2 + 0.2
+    corr = torch.rand(B, 1) * 1.6 - 0.8
+    pdf = log_density(cell_centres(shape), agent, sigma, corr).exp()          # (B, M), normalised
+    expected = pdf >= pdf.mean(dim=1, keepdim=True)
+    full = window_scores(agent, shape, sigma, corr) >= 0
+    assert torch.equal(full, expected)
+    box = make_box(agent_cells(agent, shape), shape, window_radius(agent, shape, sigma, corr))
+    local = window_scores(agent, shape, sigma, corr, box) >= 0
+    assert torch.equal(box.scatter(local, shape).reshape(B, -1), expected)
+    assert expected.any(dim=1).all()
+
+
+def test_straight_through_is_hard_forward_soft_backward():
+    s = torch.tensor([-2.0, -0.1, 0.0, 0.3, 5.0], requires_grad=True)
+    m = straight_through_mask(s, 1.0)
+    assert m.tolist() == [0.0, 0.0, 1.0, 1.0, 1.0]
+    m.sum().backward()
+    sig = torch.sigmoid(s.detach())
+    assert torch.allclose(s.grad, sig * (1 - sig))
+
+
+def _batch(rng, B=128, size=16, pairs=8):
+    frees = [random_grid(rng, (size, size), 0.2) for _ in range(pairs)]
+    maps, agent, action, nxt = [], [], [], []
+    for b in range(B):
+        free = frees[b % pairs]
+        cells = np.argwhere(free)
+        goal = cells[rng.integers(len(cells))]
+        a = cells[rng.integers(len(cells))] + rng.random(2)
+        maps.append(maps_of(free, goal))
+        agent.append(a)
+        action.append(np.round(rng.normal(size=2) * 1.5) + 0.5 - a % 1)
+        nxt.append(np.clip(a + rng.normal(size=2), 0, size - 1e-3))
+    return {"maps": np.stack(maps), "agent": np.array(agent, np.float32),
+            "action": np.array(action, np.float32), "reward": -np.ones(B, np.float32),
+            "next_agent": np.array(nxt, np.float32), "done": np.zeros(B, np.float32)}
+
+
+def test_td_gradient_reaches_window_net_and_weights_change():
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    learner = PlannerLearner(Planner(PlannerConfig()))
+    batch = _batch(rng)
+    loss, _ = learner.loss(batch)
+    loss.backward()
+    grads = {n: p.grad for n, p in learner.planner.window_net.named_parameters()}
+    assert all(g is not None for g in grads.values())
+    assert all(float(g.abs().sum()) > 0 for g in grads.values()), "every window-net tensor gets gradient"
+    assert float(learner.planner.prop.conv1.weight.grad.abs().sum()) > 0
+    before = copy.deepcopy(learner.planner.window_net.state_dict())
+    for _ in range(5):
+        learner.update(_batch(rng))
+    after = learner.planner.window_net.state_dict()
+    assert all(not torch.equal(before[k], after[k]) for k in before)
+    # the target follows softly: moved, but not equal to the online weights
+    tgt = learner.target.window_net.state_dict()
+    assert any(not torch.equal(tgt[k], after[k]) for k in after)
+    assert all(not torch.equal(tgt[k], before[k]) for k in before)
+
+
+@pytest.mark.parametrize("shape", [(72, 72), (9, 9), (3, 4), (24, 24)])
+def test_one_planner_runs_on_any_map_size(shape):
+    torch.manual_seed(0)
+    planner = Planner(PlannerConfig())
+    rng = np.random.default_rng(5)
+    free = random_grid(rng, shape, 0.2)
+    cells = np.argwhere(free)
+    maps = np.stack([maps_of(free, cells[-1]) for _ in range(3)])
+    agent = cells[:3] + 0.5
+    plan = planner.plan(maps, agent)
+    assert plan.window.shape == (3, *shape)
+    assert plan.sigma.shape == (3, 2) and plan.rho.shape == (3, 1)
+    for c in plan.cell.tolist():
+        assert free[tuple(c)]
+
+
+def test_3d_planner_on_12_cubed_and_its_update():
+    torch.manual_seed(0)
+    rng = np.random.default_rng(2)
+    planner = Planner(PlannerConfig(ndim=3))
+    free = rng.random((12, 12, 12)) > 0.25
+    cells = np.argwhere(free)
+    B = 16
+    maps = np.stack([maps_of(free, cells[rng.integers(len(cells))]) for _ in range(B)])
+    agent = cells[rng.integers(len(cells), size=B)] + rng.random((B, 3))
+    plan = planner.plan(maps, agent)
+    assert plan.sigma.shape == (B, 3) and plan.rho.shape == (B, 3)
+    for c in plan.cell.tolist():
+        assert free[tuple(c)]
+    learner = PlannerLearner(planner)
+    info = learner.update({"maps": maps, "agent": agent, "action": rng.normal(size=(B, 3)),
+                           "reward": -np.ones(B), "next_agent": agent, "done": np.zeros(B)})
+    assert math.isfinite(info["loss"])
+    assert planner.window_net.conv1.weight.grad is not None
