@@ -18,9 +18,14 @@ Two implementations of the same function:
   tensors and ``torch.where`` for the update. This is the reference the fast version is tested and
   benchmarked against.
 * :func:`propagate` -- :class:`MaxPlusPropagation`, a ``torch.autograd.Function`` whose forward runs
-  without a graph on a channels-last ``(*S, N)`` layout with shifted ``torch.maximum`` calls, keeping the
-  history of ``w``; its backward follows, from every cell that receives gradient, the single winning
-  neighbour back in time (each ``w_t`` depends on exactly one ``w_{t-1}`` cell plus one ``log p`` term).
+  without a graph, in chunks of maps small enough to stay in cache, on a channels-last ``(*S, n)`` layout
+  (separable 3-wide ``amax`` over unfolded views), keeping the history of ``w``; a chunk stops at its
+  fixed point. Its backward follows, from every cell that receives gradient, the single winning neighbour
+  back in time (each ``w_t`` depends on exactly one ``w_{t-1}`` cell plus one ``log p`` term), so its cost
+  is that of the cells the loss reads, not of the maps.
+
+Both are CPU code built from many small ops: ``torch.set_num_threads(1)`` suits them best whenever
+anything else runs on the machine (two threads on a busy CPU made them ~10x slower here).
 
 Tie rules (shared, so the gradients are identical): within the 3 x 3 (x 3) window the winner is the
 *first* maximum in row-major window order (what ``F.max_pool2d/3d`` picks on CPU), and a cell is updated
