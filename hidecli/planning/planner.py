@@ -45,7 +45,8 @@ import torch.nn as nn
 from hidecli.errors import HideError
 from hidecli.planning import mvprop
 from hidecli.planning.window import (Box, WindowNet, correlations, distances2, make_box, square_mask,
-                                     straight_through_mask, window_input, window_radius, window_scores)
+                                     straight_through_mask, window_feature, window_input, window_radius,
+                                     window_scores)
 
 WINDOWS = ("learned", "3", "5", "9")
 
@@ -68,6 +69,8 @@ class PlannerConfig:
     """H: the subgoal horizon; Q = H * masked value, in [-H, 0]."""
     window_crop: int = 5
     """Side of the value-map crop the window network sees (0: the whole map)."""
+    sigma_max: float = 2.0
+    """Upper bound of the learned window's standard deviations, in map cells (window radius ~5 cells on 24 x 24)."""
     mask_temperature: float = 1.0
     """Temperature of the soft mask whose gradient the straight-through estimator uses."""
 
@@ -179,7 +182,7 @@ class Planner(nn.Module):
             config = PlannerConfig(**{**config.to_dict(), **overrides})
         self.config = config
         self.prop = mvprop.PropagationNet(config.ndim)
-        self.window_net = WindowNet(config.ndim, config.window_crop) if config.window == "learned" else None
+        self.window_net = WindowNet(config.ndim, config.window_crop, sigma_max=config.sigma_max) if config.window == "learned" else None
 
     # ------------------------------------------------------------------ pieces (used by the learner)
     def _split(self, maps: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -188,29 +191,45 @@ class Planner(nn.Module):
                             f"got shape {tuple(maps.shape)}")
         return maps[:, 0].float(), maps[:, 1].float()
 
-    def log_values(self, maps: torch.Tensor, pair=None, fast: bool = True, pairs=None):
+    def log_values(self, maps: torch.Tensor, pair=None, fast: bool = True, pairs=None, order=None):
         """Log values per distinct pair: ``w`` (N, *S), ``inverse`` (B,) mapping samples to pairs.
 
         ``pair``: optional ids (see :func:`unique_pairs`); ``pairs``: an already computed
         ``unique_pairs`` result. ``fast=False`` is the plain-autograd reference: one propagation per
-        sample, no de-duplication.
+        sample, no de-duplication. ``order`` (N,): the order in which the pairs are propagated, a speed
+        hint (see :func:`hidecli.planning.mvprop.propagate`) that changes no value.
         """
         occ, goal = self._split(maps)
         cfg = self.config
         if fast:
             reps, inverse = pairs if pairs is not None else unique_pairs(maps, pair)
             logp = self.prop(occ[reps])
-            w = mvprop.propagate(logp, goal[reps], cfg.K, cfg.converge)
+            w = mvprop.propagate(logp, goal[reps], cfg.K, cfg.converge, order=order)
             return w, inverse
         logp = self.prop(occ)
         steps = mvprop.count_iterations(logp, goal, cfg.K, cfg.converge) if cfg.converge else cfg.K
         w = mvprop.propagate_reference(logp, goal, steps)
         return w, torch.arange(maps.shape[0])
 
-    def window_params(self, w_pairs: torch.Tensor, inverse: torch.Tensor, agent: torch.Tensor):
-        """Learned window: ``sigma`` (B, ndim) and correlation outputs (B, n_rho) at these positions."""
+    @torch.no_grad()
+    def pair_values(self, maps: torch.Tensor, reps: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Log values ``w`` (R, *S) of the pairs of samples ``reps`` (R,), without gradient, and about
+        how many steps each took (R,) (:func:`hidecli.planning.mvprop.propagate_values`)."""
+        occ, goal = self._split(maps)
+        logp = self.prop(occ[reps])
+        return mvprop.propagate_values(logp, goal[reps], self.config.K, self.config.converge)
+
+    def window_params(self, w_pairs: torch.Tensor, inverse: torch.Tensor, agent: torch.Tensor,
+                      fast: bool = True):
+        """Learned window: ``sigma`` (B, ndim) and correlation outputs (B, n_rho) at these positions.
+
+        ``fast`` runs the network's :meth:`~hidecli.planning.window.WindowNet.forward_feature` on the
+        value crop alone (the same function, computed faster); ``fast=False`` its plain ``forward``."""
         shape = tuple(w_pairs.shape[1:])
-        x = window_input(w_pairs, inverse, agent_cells(agent, shape), self.config.window_crop)
+        crop = self.config.window_crop
+        if fast and crop > 0:
+            return self.window_net.forward_feature(window_feature(w_pairs, inverse, agent_cells(agent, shape), crop))
+        x = window_input(w_pairs, inverse, agent_cells(agent, shape), crop)
         return self.window_net(x)
 
     def window(self, w_pairs: torch.Tensor, inverse: torch.Tensor, agent: torch.Tensor,
@@ -226,7 +245,7 @@ class Planner(nn.Module):
             size = int(self.config.window)
             box = make_box(cell, shape, size // 2 if local else whole)
             return Window(box, square_mask(cell, box, size), None, None, None)
-        sigma, corr = self.window_params(w_pairs, inverse, agent)
+        sigma, corr = self.window_params(w_pairs, inverse, agent, fast=local)
         box = make_box(cell, shape, window_radius(agent, shape, sigma, corr) if local else whole)
         scores = window_scores(agent, shape, sigma, corr, box)
         return Window(box, scores >= 0, scores, sigma, corr)
