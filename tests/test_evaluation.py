@@ -125,6 +125,7 @@ def untrained():
 def test_cached_values_match_planner_act(untrained):
     """The policy's per-episode value cache proposes exactly what Planner.act proposes."""
     pol = untrained
+    assert pol.cache_values  # Planner.plan(values=...) exists: the cached path is the one in use
     env = BALL(load_layouts("random-500")[:3])
     rng = np.random.default_rng(0)
     for i in range(3):
@@ -143,7 +144,7 @@ def test_policy_acts_as_hierarchical_agent(untrained):
     """HierarchicalPolicy and the training engineer's HierarchicalAgent take the same actions."""
     from hidecli.agent import HierarchicalAgent
 
-    pol = untrained
+    pol = policies.HierarchicalPolicy(untrained.planner, untrained.controller, untrained.horizon, exact=False)
     adapter = policies.AgentPolicy(HierarchicalAgent(pol.planner, pol.controller, pol.horizon))
     lays = _short("complex-training", 60)
     e1, e2 = BALL(lays), BALL(lays)
@@ -158,6 +159,71 @@ def test_policy_acts_as_hierarchical_agent(untrained):
         o1, *_ = e1.step(a1[0])
         o2, *_ = e2.step(a2[0])
     assert pol.finish(0) == adapter.finish(0) and pol.finish(0)["subgoals"] > 1
+
+
+def test_exact_actor_is_batch_invariant(untrained):
+    """Each row of a batch is the float32 result of that row alone (BLAS is not: the reason for it)."""
+    c = untrained.controller
+    rng = np.random.default_rng(1)
+    for n in (1, 2, 3, 5, 8, 13):
+        body = rng.normal(size=(n, c.config.obs_dim))
+        sub = rng.normal(size=(n, c.config.subgoal_dim)) * 4
+        batch = policies.batch_invariant_actor(c, body, sub)
+        alone = np.concatenate([policies.batch_invariant_actor(c, body[i:i + 1], sub[i:i + 1]) for i in range(n)])
+        np.testing.assert_array_equal(batch, alone)
+        np.testing.assert_allclose(batch, c.act(body, sub), atol=1e-5)
+        assert batch.dtype == np.float32 and batch.shape == (n, c.config.action_dim)
+
+
+def pd_controller(kp: float = 0.5, kd: float = 0.4):
+    """A ball controller network with hand-set weights: action ~ tanh(kp * subgoal - kd * velocity), through
+    the real float32 Actor (ReLU units carry the positive and negative parts), plus small dense noise. It
+    reaches subgoals, so HiDe episodes with it end at different steps, some in success."""
+    import torch
+
+    from hidecli.control import Controller, ControllerConfig
+
+    c = Controller(ControllerConfig.for_env(BALL()))
+    lin = [m for m in c.actor.net if isinstance(m, torch.nn.Linear)]
+    with torch.no_grad():
+        for m in lin:
+            m.weight.zero_()
+            m.bias.zero_()
+        # inputs: body (z, vx, vy, vz, wx, wy, wz) then the subgoal (dx, dy)
+        for unit, (idx, sign) in enumerate([(7, 1), (7, -1), (8, 1), (8, -1), (1, 1), (1, -1), (2, 1), (2, -1)]):
+            lin[0].weight[unit, idx] = sign
+            lin[1].weight[unit, unit] = 1.0
+            lin[2].weight[unit, unit] = 1.0
+        out = lin[3].weight
+        out[0, 0], out[0, 1], out[0, 4], out[0, 5] = kp, -kp, -kd, kd
+        out[1, 2], out[1, 3], out[1, 6], out[1, 7] = kp, -kp, -kd, kd
+        g = torch.Generator().manual_seed(0)
+        for m in lin:  # dense small weights: every output is a sum of many rounded products, as in a trained net
+            m.weight.add_(torch.randn(m.weight.shape, generator=g) * 0.01)
+            m.bias.add_(torch.randn(m.bias.shape, generator=g) * 0.01)
+    c.refresh()
+    return c
+
+
+def pd_hide_policy():
+    import torch
+
+    from hidecli.planning import Planner, PlannerConfig
+
+    torch.manual_seed(0)
+    return policies.HierarchicalPolicy(Planner(PlannerConfig(ndim=2)), pd_controller(), 40)
+
+
+def test_hide_policy_parallel_equals_one_env():
+    """The real test-time policy (learned-planner code path, float32 controller network) gives the same
+    records batched, threaded, in processes or alone."""
+    lays = _short("random-500", 200, 8)  # successes after 117 to 195 steps, one miss
+    one = run_episodes(BALL, lays, 10, pd_hide_policy, n_envs=1, threads=1)
+    assert {r.success for r in one} == {True, False} and len({r.steps for r in one}) > 3
+    for kw in (dict(n_envs=5, threads=2), dict(n_envs=10, threads=1), dict(n_envs=4, threads=1, processes=2)):
+        par = run_episodes(BALL, lays, 10, pd_hide_policy, **kw)
+        assert _key(par) == _key(one), kw
+        assert [r.extra for r in par] == [r.extra for r in one]
 
 
 def test_hide_policy_records_subgoals(untrained):

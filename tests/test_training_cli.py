@@ -67,6 +67,11 @@ def test_cli_user_errors_exit_2(tmp_path, capsys):
     assert "not an agent" in capsys.readouterr().err
     assert main(["train", "planner", "--out", str(tmp_path / "y"), "--quiet"]) == 2
     assert "--controller is required" in capsys.readouterr().err
+    assert main(["train", "planner", "--controller", str(tmp_path / "none.safetensors"), "--out",
+                 str(tmp_path / "z"), "--quiet"]) == 2
+    assert "no such file" in capsys.readouterr().err and not (tmp_path / "z").exists()  # nothing half-made
+    assert main(["train", "hide", "--layout", "no-such-layout", "--out", str(tmp_path / "w"), "--quiet"]) == 2
+    assert not (tmp_path / "w").exists()
     assert main(["train", "resume", str(tmp_path / "nothing")]) == 2
     assert "not a training run" in capsys.readouterr().err
 

@@ -132,7 +132,8 @@ class _Bar:
     positions and velocities are random. A layout set (random-500) gives one maze per episode, in order;
     with fewer mazes than episodes it cycles (a note says so). Episode i is reset with a seed derived from
     (--episode-seed, i), so every seed's layers meet the same episodes, and the numbers do not depend on
-    --envs, --threads or --processes.
+    --envs, --threads or --processes (the controller computes every environment's action exactly as it
+    would alone).
 
     Examples: [bold]hide eval ball[/bold], [bold]hide eval ball --seeds all --json ball.json --csv ball.csv[/bold],
     [bold]hide eval runs/hide-ball-seed{seed} --seeds 1,2,3 --layouts complex-training --episodes 100[/bold]

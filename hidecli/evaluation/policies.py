@@ -5,7 +5,8 @@
   subgoal when it is reached (L∞ < ``env.subgoal_threshold``) or after H steps, as in
   `hidecli.training.hierarchy.run_episode(train=False)`. The planner's value map is computed once per
   episode (batch 1, at reset: map and goal do not change within an episode) and reused at every
-  proposal; the window, the arg-max and the controller are batched over the slots.
+  proposal; the window, the arg-max and the controller are batched over the slots, the controller
+  through `batch_invariant_actor` so that a row never depends on the others (see the runner's caveat).
 * `ScriptedBallPolicy` — a fixed, non-learned ball policy (for tests and benchmarks): a PD push from block
   centre to block centre along the BFS path of the layout. Every row is computed alone in float64, so its
   results never depend on the batch composition.
@@ -34,6 +35,8 @@ class HierarchicalPolicy:
     map cells; ``relative`` says whether they are relative to the agent — else absolute positions).
     controller: a `hidecli.control.Controller` (``act(body, relative_subgoal_world) -> actions``).
     horizon: H, the steps the controller gets per subgoal.
+    exact: the controller's rows through `batch_invariant_actor` (True) or `Controller.act` (BLAS, whose
+    rounding depends on the batch size).
     """
 
     def __init__(self, planner, controller, horizon: int = 40, *, relative: bool | None = None,
@@ -43,7 +46,7 @@ class HierarchicalPolicy:
         self.horizon = int(horizon)
         cfg = getattr(planner, "config", None)
         self.relative = bool(relative if relative is not None else getattr(cfg, "relative", True))
-        self.cache_values = cache_values and all(hasattr(planner, a) for a in ("log_values", "plan"))
+        self.cache_values = bool(cache_values) and _plan_takes_values(planner)
         self.show_subgoal = show_subgoal
         self.exact = bool(exact)
         self._target: dict[int, np.ndarray | None] = {}
@@ -107,15 +110,21 @@ class HierarchicalPolicy:
         p = self.planner
         w = torch.stack([self._w[k] for k in slots])
         inverse = torch.arange(len(slots))
-        # Planner.plan gets its values through self.log_values: hand it this episode's cached values
-        p.log_values = lambda *args, **kwargs: (w, inverse)
-        try:
-            with torch.no_grad():
-                plan = p.plan(torch.as_tensor(maps), torch.as_tensor(pos_m, dtype=torch.float32))
-        finally:
-            del p.log_values
+        maps_t, agent_t = torch.as_tensor(maps), torch.as_tensor(pos_m, dtype=torch.float32)
+        with torch.no_grad():
+            plan = p.plan(maps_t, agent_t, values=(w, inverse))
         out = plan.subgoal.double().numpy()  # as Planner.act
         return out if self.relative else out - pos_m
+
+
+def _plan_takes_values(planner) -> bool:
+    """Whether `planner.plan` accepts cached values (`Planner.plan(maps, agent, values=(w, inverse))`)."""
+    import inspect
+
+    try:
+        return hasattr(planner, "log_values") and "values" in inspect.signature(planner.plan).parameters
+    except (AttributeError, TypeError, ValueError):
+        return False
 
 
 def batch_invariant_actor(controller, body, subgoal) -> np.ndarray:
@@ -318,6 +327,6 @@ def random_factory(low, high) -> RandomPolicy:
     return RandomPolicy(low, high)
 
 
-__all__ = ["AgentPolicy", "HierarchicalPolicy", "RandomPolicy", "ScriptedBallPolicy", "hierarchical_policy_from_files",
+__all__ = ["AgentPolicy", "HierarchicalPolicy", "batch_invariant_actor", "RandomPolicy", "ScriptedBallPolicy", "hierarchical_policy_from_files",
            "planner_from_artifact", "policy_from_artifacts", "random_factory", "scripted_ball_factory",
            "untrained_policy"]

@@ -102,9 +102,6 @@ class SeedAgent:
         return functools.partial(make_env, self.agent)
 
 
-SeedSpec = "Sequence[int] | str | None"
-
-
 def parse_seeds(text: str | None) -> list[int] | str | None:
     """`--seeds` text: "0,1,2", "0-4", "all" or None."""
     if text is None or not str(text).strip():
@@ -278,6 +275,7 @@ def _single(ref: str, zoo_dir, seeds) -> list[SeedAgent]:
 
 
 def parse_hf_has_file(ref: str) -> bool:
+    """Whether a hub reference names its file (`hf://o/r/planner.safetensors`), not just a repository."""
     from hidecli.zoo.refs import parse_hf
 
     try:

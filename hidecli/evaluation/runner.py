@@ -39,11 +39,15 @@ The policy protocol (`BatchPolicy`)
 * optionally ``finish(slot) -> dict`` — extra JSON-able per-episode numbers (e.g. subgoals proposed),
   stored in `EpisodeRecord.extra`.
 
-Caveat (floating point): batched float32 matrix products (BLAS) may round a row differently from the
-same row computed alone, so a learned float32 policy can differ in the last bit between batch sizes; an
-episode whose outcome hinges on that bit may then flip. Policies that compute per row (the scripted
-policies in `hidecli.evaluation.policies`, float64 per-row networks) give bit-identical records; the
-tests check exactly that.
+Caveat (floating point): batched float32 matrix products (BLAS) round a row differently from the
+same row computed alone, and a trained agent's episodes are chaotic enough for such last-bit differences
+to change them (measured: the same 40 random-maze episodes of a trained ball gave 32, 32 and 31 successes
+with 1 environment, 8 environments and 2 processes). `hidecli.evaluation.policies.HierarchicalPolicy`
+therefore runs its controller through a batch-invariant forward (each row bit-identical to that row
+alone; with it the three runs agree exactly). Its planner's window network stays batched in torch: its
+last bits can differ with the batch, which changed none of 2,560 proposals of a trained planner checked
+(a change needs a cell exactly on the window's edge). The scripted policies compute per row. The tests
+check bit-identical records.
 """
 
 from __future__ import annotations

@@ -86,15 +86,36 @@ class PlannerLearner:
         B = maps.shape[0]
         shape = tuple(maps.shape[2:])
 
-        # online values (with gradient) per distinct pair; target values without
-        pairs = unique_pairs(maps, pair) if fast else None
-        free = maps[pairs[0], 0] if fast else maps[:, 0]  # occupancy per pair (per sample for the reference)
-        w, inverse = online.log_values(maps, fast=fast, pairs=pairs)
+        live = (done < 0.5).nonzero().squeeze(1)  # terminal transitions need no a'
+        # target values (no gradient): per sample for the reference; for the fast path only for the
+        # pairs of live transitions, then the online values (with gradient) per distinct pair,
+        # propagated in the order of the target's step counts (pairs that converge together share a
+        # chunk: the online maps converge almost as the target's, and the order changes no value)
+        if fast:
+            pairs = unique_pairs(maps, pair)
+            N = int(pairs[0].numel())
+            free = maps[pairs[0], 0]  # occupancy per pair
+            used = torch.zeros(N, dtype=torch.bool)
+            used[pairs[1][live]] = True
+            live_pairs = used.nonzero().squeeze(1)
+            order, w_t, inv_t = None, None, None
+            if live_pairs.numel():
+                w_t, steps_t = target.pair_values(maps, pairs[0][live_pairs])
+                inv_t = torch.full((N,), -1, dtype=torch.long)
+                inv_t[live_pairs] = torch.arange(live_pairs.numel())
+                inv_t = inv_t[pairs[1]]  # sample -> row of w_t (live samples only)
+                key = torch.zeros(N, dtype=torch.long)
+                key[live_pairs] = steps_t
+                order = torch.argsort(key, stable=True)
+            w, inverse = online.log_values(maps, fast=True, pairs=pairs, order=order)
+        else:
+            free = maps[:, 0]  # occupancy per sample
+            with torch.no_grad():
+                w_t, inv_t = target.log_values(maps, fast=False)
+            w, inverse = online.log_values(maps, fast=False)
         with torch.no_grad():
-            w_t, inv_t = target.log_values(maps, fast=fast, pairs=pairs)
             w_det = w.detach()
             y = reward.clone()
-            live = (done < 0.5).nonzero().squeeze(1)  # terminal transitions need no a'
             if live.numel():
                 inv_live, nxt_live = inverse[live], next_agent[live]
                 # a' = the online planner's greedy cell at s'

@@ -225,57 +225,103 @@ class _History:
 
 
 def _forward_values(logp: torch.Tensor, goal: torch.Tensor, iterations: int, converge: bool,
-                    max_iterations: int | None, keep_history: bool):
+                    max_iterations: int | None, keep_history: bool, order: torch.Tensor | None = None,
+                    estimate: bool = False):
     """Run the propagation chunk by chunk (each chunk runs all its steps while it sits in cache).
 
-    Returns ``(w (N, *S), history or None, steps per chunk (C,) list, n per chunk)``. A chunk stops at
-    a fixed point (``w_t == w_{t-1}``): every later step would keep every cell, so stopping changes
-    neither the values nor the gradients.
+    Returns ``(w (N, *S), history or None, steps per chunk (C,) list, n per chunk, estimate)``. A
+    chunk stops at a fixed point (``w_t == w_{t-1}``): every later step would keep every cell, so
+    stopping changes neither the values nor the gradients.
+
+    ``order`` (N,) a permutation: the maps are propagated in that order (position ``c * n + j`` of the
+    order is map ``j`` of chunk ``c``), and a chunk runs as many steps as its slowest map, so maps that
+    converge in about as many steps are best neighbours (e.g. by an earlier run's ``estimate``). It
+    changes no value. ``estimate=True`` also returns, per map (N,), about the step at which it stopped
+    changing (the first check at which the sum of its candidate values was the same as at the
+    previous check), else ``None``.
     """
     ndim = logp.dim() - 1
     N = logp.shape[0]
     S = tuple(logp.shape[1:])
     padS = tuple(s + 2 for s in S)
     C, n = _chunking(N, _numel(padS))
-    extra = C * n - N
-    lp = logp.detach().float()
-    w0 = initial_values(goal)
-    if extra:
-        lp = torch.cat([lp, lp.new_zeros((extra,) + S)])
-        w0 = torch.cat([w0, w0.new_full((extra,) + S, NEG_INF)])
-    # (C, n, *S) -> (C, *S, n)
-    lp = lp.view(C, n, *S).movedim(1, -1).contiguous()
-    w0 = w0.view(C, n, *S).movedim(1, -1)
+    lp_in = logp.detach().float()
+    if order is not None:
+        order = order.long()
     inner = tuple(slice(1, -1) for _ in range(ndim))
     limit = max_iterations if max_iterations is not None else max(iterations, _numel(S))
     total = max(iterations, limit) if converge else iterations
     bufs = _scratch(padS + (n,), ndim)
-    out = torch.empty((C,) + S + (n,), dtype=torch.float32)
+    lpc = torch.zeros(S + (n,), dtype=torch.float32)  # one chunk's log p, channels-last (padding maps: 0)
+    w = torch.empty((N,) + S, dtype=torch.float32)
     hist = _History((C,) + padS + (n,)) if keep_history else None
     if not keep_history:
         ping = [torch.full(padS + (n,), NEG_INF), torch.full(padS + (n,), NEG_INF)]
+    est = torch.empty((C, n), dtype=torch.long) if estimate else None
     steps = []
     for c in range(C):
+        k = min(n, N - c * n)
+        rows = order[c * n:c * n + k] if order is not None else slice(c * n, c * n + k)
         slot = (lambda t: hist.view(t)[c]) if keep_history else (lambda t: ping[t % 2])
         cur = slot(0)
         cur_inner = cur[inner]
-        cur_inner.copy_(w0[c])
-        lpc = lp[c]
+        lpc[..., :k] = lp_in[rows].movedim(0, -1)
+        cur_inner[..., :k] = initial_values(goal[rows]).movedim(0, -1)
+        if k < n:
+            lpc[..., k:] = 0.0
+            cur_inner[..., k:] = NEG_INF
         t = 0
+        if estimate:
+            sums, at = [], []
         while t < total:
             nxt = slot(t + 1)
             nxt_inner = nxt[inner]
             _step(cur, cur_inner, lpc, nxt_inner, bufs)
             t += 1
             # whole padded buffers (contiguous; equal -inf borders) compare fastest
-            if (t >= iterations or (t >= _CHECK_FROM and t % 2 == 0)) and torch.equal(nxt, cur):
-                cur, cur_inner = nxt, nxt_inner
-                break
+            if t >= iterations or (t >= _CHECK_FROM and t % 2 == 0):
+                if torch.equal(nxt, cur):
+                    cur, cur_inner = nxt, nxt_inner
+                    break
+                if estimate:  # a hint only: sums of the candidate values (contiguous, cheap)
+                    sums.append(bufs[-1].view(-1, n).sum(0))
+                    at.append(t)
             cur, cur_inner = nxt, nxt_inner
-        out[c] = cur_inner
+        vals = cur_inner[..., :k].movedim(-1, 0)
+        if order is not None:
+            w.index_copy_(0, rows, vals)
+        else:
+            w[rows] = vals
         steps.append(t)
-    w = out.movedim(-1, 1).reshape(C * n, *S)[:N].contiguous()
-    return w, hist, steps, n
+        if estimate:  # the first check whose sums are finite and equal to the previous check's
+            est[c] = t
+            if len(sums) > 1:
+                sm = torch.stack(sums)
+                same = (sm[1:] == sm[:-1]) & torch.isfinite(sm[1:])
+                first = same.to(torch.uint8).argmax(dim=0)
+                found = same.any(dim=0)
+                est[c][found] = torch.tensor(at[1:])[first[found]]
+    if estimate:
+        est = est.view(-1)[:N]
+        if order is not None:
+            est = torch.empty_like(est).index_copy_(0, order, est)
+        else:
+            est = est.clone()
+    return w, hist, steps, n, est
+
+
+def goal_order(goal: torch.Tensor) -> torch.Tensor:
+    """A propagation order (see :func:`_forward_values`): maps by the Chebyshev distance from their
+    first goal cell to the farthest map corner, which roughly sets how many steps they need."""
+    N = goal.shape[0]
+    S = tuple(goal.shape[1:])
+    idx = goal.reshape(N, -1).argmax(dim=1)
+    ecc = torch.zeros(N, dtype=torch.long)
+    for ax in range(len(S) - 1, -1, -1):
+        coord = idx % S[ax]
+        idx = idx // S[ax]
+        ecc = torch.maximum(ecc, torch.maximum(coord, S[ax] - 1 - coord))
+    return torch.argsort(ecc, stable=True)
 
 
 def _numel(S) -> int:
@@ -296,42 +342,50 @@ class MaxPlusPropagation(torch.autograd.Function):
     """``w = propagate(logp)``; gradient with respect to ``logp`` only (``goal`` is data)."""
 
     @staticmethod
-    def forward(ctx, logp, goal, iterations, converge, max_iterations):
+    def forward(ctx, logp, goal, iterations, converge, max_iterations, order=None):
         with torch.no_grad():
-            w, hist, steps, n = _forward_values(logp, goal, iterations, converge, max_iterations,
-                                                keep_history=ctx.needs_input_grad[0])
-        ctx.hist, ctx.steps, ctx.n = hist, steps, n
-        ctx.save_for_backward(logp)
+            w, hist, steps, n, _ = _forward_values(logp, goal, iterations, converge, max_iterations,
+                                                   keep_history=ctx.needs_input_grad[0], order=order)
+        ctx.hist, ctx.steps, ctx.n, ctx.order = hist, steps, n, order
+        ctx.save_for_backward(logp, w)
         return w
 
     @staticmethod
     def backward(ctx, grad_w):
-        (logp,) = ctx.saved_tensors
+        logp, w = ctx.saved_tensors
         hist, ctx.hist = ctx.hist, None
         try:
-            grad = _trace_back(hist, logp.detach(), grad_w, ctx.steps, ctx.n)
+            grad = _trace_back(hist, logp.detach(), w, grad_w, ctx.steps, ctx.n, ctx.order)
         finally:
             hist.release()
-        return grad, None, None, None, None
+        return grad, None, None, None, None, None
 
 
-def _trace_back(hist: _History, logp, grad_w, steps: list[int], n: int):
+def _trace_back(hist: _History, logp, w, grad_w, steps: list[int], n: int, order: torch.Tensor | None = None):
     """Follow each cell with nonzero gradient back along its single winning path.
 
-    Flat indices into one step's history ``(C, *(S+2), n)``: ``q = (c * P + padded_pos) * n + j``.
+    Flat indices into one step's history ``(C, *(S+2), n)``: ``q = (c * P + padded_pos) * n + j`` for
+    the map at position ``c * n + j`` of the propagation ``order``. Going back from step ``t`` to
+    ``t - 1``, a path at ``q`` (value ``w_t(q)``, known) moves to the first maximum of the 3 x 3 (x 3)
+    window of ``w_{t-1}`` around it iff the cell was updated at step ``t``, i.e. iff
+    ``w_t(q) != w_{t-1}(q)`` (an update strictly increases the value, no update keeps it), and the
+    update's ``log p`` term is that of ``q``. Paths are sorted by their chunk's step count, so that at
+    step ``t`` the paths of chunks that had stopped before ``t`` are simply left out. The visited cells
+    are mapped back to ``logp``'s layout once, at the end.
     """
     N = logp.shape[0]
     S = tuple(logp.shape[1:])
     ndim = len(S)
-    g = grad_w.reshape(N, -1)
-    nz = (g != 0).nonzero()
+    M = _numel(S)
+    g = grad_w.reshape(N, M)
+    nz = torch.nonzero(g)
     if nz.numel() == 0 or max(steps) == 0:
         return torch.zeros_like(logp)
     n_idx, cell = nz[:, 0], nz[:, 1]
     val = g[n_idx, cell].float()
+    cur = w.reshape(N, M)[n_idx, cell]                               # w_T at the start cells
     padS = tuple(s + 2 for s in S)
     P = _numel(padS)
-    C = len(steps)
     pstride = [1] * ndim
     for ax in range(ndim - 2, -1, -1):
         pstride[ax] = pstride[ax + 1] * padS[ax + 1]
@@ -340,41 +394,76 @@ def _trace_back(hist: _History, logp, grad_w, steps: list[int], n: int):
     for ax in range(ndim - 1, -1, -1):
         ppos = ppos + (rem % S[ax] + 1) * pstride[ax]
         rem = rem // S[ax]
-    chunk, j = n_idx // n, n_idx % n
+    if order is not None:
+        rank = torch.empty_like(order)
+        rank[order] = torch.arange(N)
+        pos = rank[n_idx]
+    else:
+        pos = n_idx
+    chunk, j = pos // n, pos % n
     q = (chunk * P + ppos) * n + j
+    steps_t = torch.tensor(steps)
+    active = None
+    if len(set(steps)) > 1:
+        srt = torch.argsort(steps_t[chunk], descending=True, stable=True)
+        q, val, cur = q[srt], val[srt], cur[srt]
+        # active[t]: how many paths (a prefix) belong to chunks that ran step t
+        active = torch.searchsorted(-steps_t[chunk][srt], -torch.arange(max(steps) + 1), right=True).tolist()
     offs = _offsets(ndim)
-    off_n = torch.tensor([sum(o * st for o, st in zip(off, pstride)) * n for off in offs])
+    off_q = torch.tensor([sum(o * st for o, st in zip(off, pstride)) * n for off in offs])
     centre = offs.index((0,) * ndim)
-    # log p in the same padded layout, so one index reads both the history and log p
-    lp = logp.detach().float()
-    if C * n > N:
-        lp = torch.cat([lp, lp.new_zeros((C * n - N,) + S)])
-    lp_pad = torch.zeros((C,) + padS + (n,), dtype=torch.float32)
-    lp_pad[(slice(None),) + tuple(slice(1, -1) for _ in range(ndim))] = lp.view(C, n, *S).movedim(1, -1)
-    lp_pad = lp_pad.reshape(-1)
-    steps_q = torch.tensor(steps)[chunk] if len(set(steps)) > 1 else None
-    visited, updated = [], []
-    for t in range(max(steps), 0, -1):
-        nb = hist.view(t - 1).view(-1)[q.unsqueeze(1) + off_n]   # (Q, 3^ndim)
-        mx, arg = nb.max(dim=1)                                     # first max on ties
-        upd = (lp_pad[q] + mx) > nb[:, centre]
-        if steps_q is not None:
-            upd &= steps_q >= t                                     # that chunk had stopped
-        visited.append(q)
-        updated.append(upd)
-        q = q + off_n[arg] * upd
-    grad_pad = torch.zeros_like(lp_pad)
-    grad_pad.index_add_(0, torch.cat(visited), torch.cat(updated).float() * val.repeat(len(updated)))
-    grad = grad_pad.view((C,) + padS + (n,))[(slice(None),) + tuple(slice(1, -1) for _ in range(ndim))]
-    grad = grad.movedim(-1, 1).reshape(C * n, *S)[:N]
-    return grad.contiguous().to(logp.dtype)
+    off_col = off_q.unsqueeze(1)
+    T, Q = max(steps), q.numel()
+    where = torch.empty((T, Q), dtype=torch.long)   # the cell of each path before each step
+    moved = torch.zeros((T, Q), dtype=torch.bool)
+    for t in range(T, 0, -1):
+        k = active[t] if active is not None else Q
+        if k == 0:
+            continue
+        qk, ck = q[:k], cur[:k]
+        hv = hist.view(t - 1).view(-1)
+        upd = ck != hv[qk]
+        where[t - 1, :k] = qk
+        moved[t - 1, :k] = upd
+        mv = upd.nonzero().squeeze(1)                               # the paths that move
+        if mv.numel():
+            qm = qk[mv]
+            mx, arg = hv[off_col + qm].max(dim=0)                   # w_{t-1} around q: first max
+            qk[mv] = qm + off_q[arg]
+            ck[mv] = mx                                             # w_{t-1} at the new position
+    # the cells where a path moved, history index -> logp index (map, cell)
+    weight = val.expand(T, Q)[moved]
+    where = where[moved]
+    jj = where % n
+    rest = where // n
+    pp = rest % P
+    pos = (rest // P) * n + jj
+    maps = order[pos] if order is not None else pos
+    cell = torch.zeros_like(pp)
+    for ax in range(ndim):
+        cell = cell * S[ax] + (pp // pstride[ax]) % padS[ax] - 1
+    grad = torch.zeros(N * M, dtype=torch.float32)
+    grad.index_add_(0, maps * M + cell, weight)
+    return grad.view_as(logp).to(logp.dtype)
 
 
 def propagate(logp: torch.Tensor, goal: torch.Tensor, iterations: int = 35, converge: bool = False,
-              max_iterations: int | None = None) -> torch.Tensor:
+              max_iterations: int | None = None, order: torch.Tensor | None = None) -> torch.Tensor:
     """Fast max-plus propagation: ``logp``, ``goal`` (N, *S) -> ``w`` (N, *S) (log of 1 + value).
 
     Differentiable with respect to ``logp``. ``converge`` keeps stepping after ``iterations`` until
-    nothing changes (bounded by ``max_iterations``, default the number of cells).
+    nothing changes (bounded by ``max_iterations``, default the number of cells). ``order``: the order
+    in which the maps are propagated (a speed hint, see :func:`_forward_values`; no value changes).
     """
-    return MaxPlusPropagation.apply(logp, goal, int(iterations), bool(converge), max_iterations)
+    return MaxPlusPropagation.apply(logp, goal, int(iterations), bool(converge), max_iterations, order)
+
+
+@torch.no_grad()
+def propagate_values(logp: torch.Tensor, goal: torch.Tensor, iterations: int = 35, converge: bool = False,
+                     max_iterations: int | None = None, order: torch.Tensor | None = None):
+    """:func:`propagate` without gradient, also returning per map (N,) about the step at which its
+    values stopped changing: as ``order=torch.argsort(estimate)``, it groups maps that converge
+    together for a later propagation of the same maps (e.g. the online planner after the target)."""
+    w, _, _, _, est = _forward_values(logp, goal, int(iterations), bool(converge), max_iterations,
+                                      keep_history=False, order=order, estimate=True)
+    return w, est

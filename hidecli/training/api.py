@@ -13,9 +13,23 @@ from hidecli.training.runs import Run
 def train_run(cfg: TrainConfig, out: str | os.PathLike, *, overwrite: bool = False, argv: list[str] | None = None,
               on_progress: Callable[[dict], None] | None = None, **kw: Any) -> TrainResult:
     """Create the run folder `out` for `cfg` and train it (any mode)."""
-    cfg.validate()
+    preflight(cfg)
     run = Run.create(out, cfg, argv=argv, overwrite=overwrite)
     return train(cfg, run, on_progress=on_progress, **kw)
+
+
+def preflight(cfg: TrainConfig) -> None:
+    """Refuse a config that cannot run (unknown agent or layout, missing controller) before any folder is made."""
+    from hidecli.envs import env_class
+    from hidecli.layouts import load_layouts
+
+    cfg.validate()
+    env_class(cfg.agent)
+    load_layouts(cfg.layout)
+    if cfg.mode == "planner":
+        from hidecli.training.runs import load_controller
+
+        load_controller(cfg.controller)
 
 
 def train_controller(cfg: ControllerTrainConfig, out: str | os.PathLike, **kw: Any) -> TrainResult:
