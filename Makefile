@@ -17,11 +17,19 @@ $(BIN)/hide: pyproject.toml
 
 install: $(BIN)/hide
 
+# The main job on the shipped zoo and layouts: compose the zoo's ball planner and controller, evaluate
+# them on the complex mazes and 50 random mazes (table, JSON, CSV), and render one episode per layout.
+DEMO := demo-output
 demo: install
-	$(BIN)/hide demo
+	mkdir -p $(DEMO)
+	$(BIN)/hide zoo list
+	$(BIN)/hide compose --planner ball --controller ball --out $(DEMO)/ball+ball.json
+	$(BIN)/hide eval $(DEMO)/ball+ball.json --episodes 50 \
+		--layouts complex-training,complex-backward,complex-flipped,random-500 \
+		--json $(DEMO)/eval.json --csv $(DEMO)/eval.csv --video $(DEMO)
 
 test: install
 	$(BIN)/python -m pytest -q
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info $(DEMO)

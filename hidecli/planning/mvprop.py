@@ -99,8 +99,9 @@ class PropagationNet(nn.Module):
 
 def initial_values(goal: torch.Tensor) -> torch.Tensor:
     """``w_0``: 0 at the goal cell(s) (goal one-hot > 0.5), -inf elsewhere."""
-    return torch.where(goal > 0.5, torch.zeros((), dtype=torch.float32),
-                       torch.full((), NEG_INF, dtype=torch.float32))
+    # float arithmetic only (1 -> +inf -> 0, 0 -> -inf): several times faster than a boolean mask
+    w0 = torch.gt(goal, 0.5, out=torch.empty(goal.shape, dtype=torch.float32))
+    return w0.sub_(0.5).mul_(float("inf")).clamp_(max=0.0)
 
 
 # ----------------------------------------------------------------------------- reference (autograd)

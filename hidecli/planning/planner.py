@@ -159,7 +159,11 @@ def unique_pairs(maps: torch.Tensor, pair=None) -> tuple[torch.Tensor, torch.Ten
         h = (rows @ _HASH[D]).contiguous().view(torch.int64).view(B)  # two float32 hashes as one key
         _, inverse = torch.unique(h, return_inverse=True)
         reps = _first_index(inverse, B)
-        if not torch.equal(rows[reps[inverse]], rows):  # a collision: exact and slower
+        # every row equals its group's first row, bit for bit (compared as int64 words: fastest)
+        words = rows.contiguous()
+        words = words.view(torch.int64) if D % 2 == 0 else words.view(torch.int32)
+        if reps.numel() < B and not torch.equal(words.index_select(0, reps[inverse]), words):
+            # a collision: exact and slower
             arr = np.ascontiguousarray(rows.numpy())
             view = arr.view(np.dtype((np.void, arr.dtype.itemsize * D))).ravel()
             inverse = torch.from_numpy(np.unique(view, return_inverse=True)[1].reshape(-1)).long()
@@ -266,23 +270,33 @@ class Planner(nn.Module):
 
         ``w_pairs``, ``free_pairs`` (N, *S): log values and occupancy per pair; ``inverse`` (B,).
         """
+        # Float 0/1 masks and arithmetic throughout (boolean masks, torch.where and arg-reductions
+        # are several times slower on CPU): the same choice as the rule above.
         box = win.box
         shape = tuple(w_pairs.shape[1:])
         agent = agent.float()
         idx = inverse.unsqueeze(1) * box.flat.new_tensor(w_pairs[0].numel()) + box.flat
         w = torch.take(w_pairs.detach().contiguous(), idx)
-        cand = win.mask & (torch.take(free_pairs.contiguous(), idx) > 0.5)
-        none = ~cand.any(dim=1)
-        if bool(none.any()):
+        cand = torch.gt(torch.take(free_pairs.contiguous(), idx), 0.5, out=torch.empty(idx.shape))
+        if win.scores is not None:  # the learned window's mask is scores >= 0
+            cand.mul_(torch.ge(win.scores.detach(), 0.0, out=torch.empty(idx.shape)))
+        else:
+            cand.mul_(win.mask)
+        none = cand.amax(dim=1) == 0
+        if bool(none.any()):  # no free cell in the window: the agent's own cell
             own, _ = box.local(agent_cells(agent, shape))
-            own_m = torch.zeros_like(cand)
-            own_m[torch.arange(cand.shape[0]), own] = True
-            cand = torch.where(none.unsqueeze(1), own_m, cand)
-        score = torch.where(cand, w, torch.full((), float("-inf")))
-        best = score.max(dim=1, keepdim=True).values
-        tie = cand & (score == best)
-        d2 = torch.where(tie, distances2(agent, box), torch.full((), float("inf")))
-        return box.origin + unflatten(d2.argmin(dim=1), box.size)
+            rows = none.nonzero().squeeze(1)
+            cand[rows] = 0.0
+            cand[rows, own[rows]] = 1.0
+        inf = float("inf")
+        score = torch.minimum(w, (cand - 0.5) * inf)                 # -inf outside the candidates
+        best = score.amax(dim=1, keepdim=True)
+        tie = torch.eq(score, best, out=torch.empty(idx.shape)).mul_(cand)
+        d2 = torch.maximum(distances2(agent, box), (0.5 - tie) * inf)  # +inf outside the ties
+        # the first (lowest index) minimum, as argmin
+        off = torch.ne(d2, d2.amin(dim=1, keepdim=True), out=torch.empty(idx.shape))
+        first = torch.arange(idx.shape[1], dtype=torch.float32).add(off, alpha=float(idx.shape[1])).amin(dim=1)
+        return box.origin + unflatten(first.long(), box.size)
 
     # ------------------------------------------------------------------ policy
     @torch.no_grad()

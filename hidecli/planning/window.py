@@ -411,7 +411,7 @@ def window_scores(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tens
     else:
         d = [(c.float() + 0.5) - agent[:, ax].view(B, *([1] * ndim)) for ax, c in enumerate(box.coords)]
     lq = (-0.5 * _quad(d, cholesky_factor(sigma, corr))).reshape(B, -1)
-    top = lq.detach().max(dim=1, keepdim=True).values
+    top = lq.detach().amax(dim=1, keepdim=True)
     lse = top + torch.log(torch.exp((lq - top).clamp(min=-80.0)).sum(dim=1, keepdim=True))
     M = 1
     for s in shape:
