@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from hidecli.planning import Planner, PlannerConfig, PlannerLearner, mvprop
-from test_planning_helpers import one_torch_thread, maps_of  # noqa: F401
+from test_planning_helpers import maps_of  # noqa: F401
 
 
 def batch(rng, B, shape, pairs):

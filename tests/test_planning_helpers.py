@@ -10,13 +10,6 @@ import pytest
 import torch
 
 
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """The fast paths are many small ops; with two threads on a busy machine they slow down ~10x."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def dfs_maze(rng: np.random.Generator, cells: int) -> np.ndarray:

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from hidecli.planning import mvprop
-from test_planning_helpers import one_torch_thread, bfs8, dfs_maze, lanes, random_grid  # noqa: F401
+from test_planning_helpers import bfs8, dfs_maze, lanes, random_grid  # noqa: F401
 
 LOG_FREE, LOG_WALL = float(np.log(0.8)), -1e4
 

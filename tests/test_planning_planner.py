@@ -6,7 +6,7 @@ import torch
 
 from hidecli.errors import HideError
 from hidecli.planning import Planner, PlannerConfig
-from test_planning_helpers import one_torch_thread, bfs8, dfs_maze, lanes, maps_of, random_grid  # noqa: F401
+from test_planning_helpers import bfs8, dfs_maze, lanes, maps_of, random_grid  # noqa: F401
 
 
 def prior_planner(p_wall=1e-30, **kw) -> Planner:

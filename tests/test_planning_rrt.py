@@ -6,7 +6,7 @@ import pytest
 from hidecli.errors import HideError
 from hidecli.planning import RRTConfig, RRTPlanner
 from hidecli.planning.rrt import ompl_available
-from test_planning_helpers import one_torch_thread, maps_of  # noqa: F401
+from test_planning_helpers import maps_of  # noqa: F401
 
 BACKENDS = ["numpy"] + (["ompl"] if ompl_available() else [])
 

@@ -11,7 +11,7 @@ from hidecli.planning import Planner, PlannerConfig, PlannerLearner
 from hidecli.planning.planner import agent_cells
 from hidecli.planning.window import (cell_centres, correlations, covariance, log_density, make_box,
                                      straight_through_mask, window_radius, window_scores)
-from test_planning_helpers import one_torch_thread, maps_of, random_grid  # noqa: F401
+from test_planning_helpers import maps_of, random_grid  # noqa: F401
 
 
 def test_covariance_positive_definite_3d_and_rho_is_tanh_in_2d():

@@ -15,7 +15,8 @@ def test_sigma_is_bounded_and_starts_near_the_authors_window():
     # push the head hard towards large windows: sigma saturates below the bound, gradients stay finite
     with torch.no_grad():
         net.head.bias[:2] = 50.0
-    sigma, _ = net(x)
+    with torch.no_grad():
+        sigma, _ = net(x)
     assert float(sigma.max()) <= 2.0 + 0.01 + 1e-6
     assert float(sigma.min()) > 1.9
 

@@ -8,13 +8,6 @@ import torch
 from hidecli.cli import main
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Small updates run much faster on one thread on a shared 2-core machine; restored afterwards."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 TINY = ["--steps", "120", "--horizon", "10", "--subgoals-per-episode", "3", "--batch-size", "32",

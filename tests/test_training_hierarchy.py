@@ -9,13 +9,6 @@ from hidecli.training.config import ControllerTrainConfig, HiDeTrainConfig
 from hidecli.training.hierarchy import RandomSubgoals, build_levels, run_episode
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Small updates run much faster on one thread on a shared 2-core machine; restored afterwards."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 class _FixedPlanner:

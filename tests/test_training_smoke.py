@@ -17,13 +17,6 @@ from hidecli.training import ControllerTrainConfig, HiDeTrainConfig, PlannerTrai
 from hidecli.training.runs import Run, load_controller
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Small updates run much faster on one thread on a shared 2-core machine; restored afterwards."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 TINY = dict(batch_size=64, updates_per_episode=3, learning_starts=32, buffer_episodes=4, eval_every=2,
             eval_episodes=2, horizon=10, checkpoint_minutes=60.0)
