@@ -169,6 +169,21 @@ def zoo_add(file: Annotated[Path, typer.Argument(help="An artifact file (e.g. fr
     _say(f"{'added' if added else 'already in the zoo:'} {dest}")
 
 
+@zoo_app.command("record-eval", help=_help("""
+Write the results of `hide eval --json FILE` into the cards of the evaluated zoo layers (their
+`evaluation` field, per layout: success rate, episodes, the protocol and the layer each was composed
+with). The tensors and checksums do not change. Example: hide eval ball --seeds all --json ball.json,
+then hide zoo record-eval ball.json.
+"""))
+def zoo_record_eval(results: Annotated[Path, typer.Argument(help="JSON written by hide eval --json.",
+                                                              show_default=False)],
+                    zoo: ZOO = None) -> None:
+    from hidecli.zoo.record import record_evaluation
+
+    for path in record_evaluation(results, zoo_dir=zoo):
+        _say(f"recorded the evaluation in {path}")
+
+
 @zoo_app.command("push", help=_help("""
     Upload layers with a generated model card (README.md) to the Hugging Face hub, in one commit. Needs HF_TOKEN
     (or `hf auth login`).

@@ -45,8 +45,7 @@ import torch.nn as nn
 from hidecli.errors import HideError
 from hidecli.planning import mvprop
 from hidecli.planning.window import (Box, WindowNet, correlations, distances2, make_box, square_mask,
-                                     straight_through_mask, window_feature, window_input, window_radius,
-                                     window_scores)
+                                     straight_through_mask, window_input, window_radius, window_scores)
 
 WINDOWS = ("learned", "3", "5", "9")
 
@@ -223,17 +222,10 @@ class Planner(nn.Module):
         logp = self.prop(occ[reps])
         return mvprop.propagate_values(logp, goal[reps], self.config.K, self.config.converge)
 
-    def window_params(self, w_pairs: torch.Tensor, inverse: torch.Tensor, agent: torch.Tensor,
-                      fast: bool = True):
-        """Learned window: ``sigma`` (B, ndim) and correlation outputs (B, n_rho) at these positions.
-
-        ``fast`` runs the network's :meth:`~hidecli.planning.window.WindowNet.forward_feature` on the
-        value crop alone (the same function, computed faster); ``fast=False`` its plain ``forward``."""
+    def window_params(self, w_pairs: torch.Tensor, inverse: torch.Tensor, agent: torch.Tensor):
+        """Learned window: ``sigma`` (B, ndim) and correlation outputs (B, n_rho) at these positions."""
         shape = tuple(w_pairs.shape[1:])
-        crop = self.config.window_crop
-        if fast and crop > 0:
-            return self.window_net.forward_feature(window_feature(w_pairs, inverse, agent_cells(agent, shape), crop))
-        x = window_input(w_pairs, inverse, agent_cells(agent, shape), crop)
+        x = window_input(w_pairs, inverse, agent_cells(agent, shape), self.config.window_crop)
         return self.window_net(x)
 
     def window(self, w_pairs: torch.Tensor, inverse: torch.Tensor, agent: torch.Tensor,
@@ -249,7 +241,7 @@ class Planner(nn.Module):
             size = int(self.config.window)
             box = make_box(cell, shape, size // 2 if local else whole)
             return Window(box, square_mask(cell, box, size), None, None, None)
-        sigma, corr = self.window_params(w_pairs, inverse, agent, fast=local)
+        sigma, corr = self.window_params(w_pairs, inverse, agent)
         box = make_box(cell, shape, window_radius(agent, shape, sigma, corr) if local else whole)
         scores = window_scores(agent, shape, sigma, corr, box)
         return Window(box, scores >= 0, scores, sigma, corr)
@@ -286,16 +278,18 @@ class Planner(nn.Module):
         if bool(none.any()):  # no free cell in the window: the agent's own cell
             own, _ = box.local(agent_cells(agent, shape))
             rows = none.nonzero().squeeze(1)
-            cand[rows] = 0.0
             cand[rows, own[rows]] = 1.0
         inf = float("inf")
         score = torch.minimum(w, (cand - 0.5) * inf)                 # -inf outside the candidates
         best = score.amax(dim=1, keepdim=True)
         tie = torch.eq(score, best, out=torch.empty(idx.shape)).mul_(cand)
         d2 = torch.maximum(distances2(agent, box), (0.5 - tie) * inf)  # +inf outside the ties
+        K = idx.shape[1]
+        if 2 * K >= 1 << 24:  # float indices would not be exact
+            return box.origin + unflatten(d2.argmin(dim=1), box.size)
         # the first (lowest index) minimum, as argmin
         off = torch.ne(d2, d2.amin(dim=1, keepdim=True), out=torch.empty(idx.shape))
-        first = torch.arange(idx.shape[1], dtype=torch.float32).add(off, alpha=float(idx.shape[1])).amin(dim=1)
+        first = torch.arange(K, dtype=torch.float32).add(off, alpha=float(K)).amin(dim=1)
         return box.origin + unflatten(first.long(), box.size)
 
     # ------------------------------------------------------------------ policy

@@ -65,10 +65,6 @@ class WindowNet(nn.Module):
         h = F.relu(pool(self.conv1(x), 2, ceil_mode=True))
         h = F.relu(pool(self.conv2(h), 2, ceil_mode=True))
         h = self.conv3(h).flatten(2).amax(dim=2)
-        return self._head(h)
-
-    def _head(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The fully connected layers and the output transform, from the pooled features (B, channels)."""
         h = F.relu(self.fc2(F.relu(self.fc1(h))))
         out = self.head(h)
         # Bounded, smooth: sigma in (0.01, sigma_max + 0.01), about 0.7 at initialisation. Unbounded
@@ -78,111 +74,11 @@ class WindowNet(nn.Module):
         corr = torch.tanh(out[:, self.ndim:]).clamp(-RHO_MAX, RHO_MAX)
         return sigma, corr
 
-    def dense_ok(self, shape: tuple[int, ...]) -> bool:
-        """Whether :meth:`forward_feature` runs the convolutions as dense matrices on this input
-        shape (small crops, where that is cheaper than convolving)."""
-        return len(shape) == self.ndim and _numel(shape) <= _DENSE_CELLS
-
-    def forward_feature(self, feat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """:meth:`forward` of ``x = stack([feat, agent one-hot at the crop centre])``, ``feat`` (B, *C),
-        C = the crop: the same function, computed faster.
-
-        On a crop of a few cells every 3 x 3 (x 3) convolution is a linear map of the whole (cells x
-        channels) grid, so it runs as one matrix product, channels-last; the matrix is gathered from
-        the kernel each call (autograd carries the gradient back to the kernel), and the one-hot
-        channel, always the same, folds into the first layer's bias. Pooling and everything else are
-        the very same operations as in :meth:`forward`. Other shapes fall back to :meth:`forward`.
-        """
-        shape = tuple(feat.shape[1:])
-        B = feat.shape[0]
-        if not self.dense_ok(shape):
-            return self.forward(torch.stack([feat, _centre_onehot(feat)], dim=1))
-        pool = F.max_pool2d if self.ndim == 2 else F.max_pool3d
-        grid = shape
-        m1 = _dense_conv(self.conv1, grid)                          # (cells * 2, cells * 32)
-        centre = _flat_centre(grid)
-        h = torch.addmm(self.conv1.bias.repeat(_numel(grid)) + m1[2 * centre + 1], feat.reshape(B, -1),
-                        m1[0::2])
-        for conv in (self.conv2, self.conv3):
-            h = h.view(B, *grid, -1).movedim(-1, 1)                 # (B, ch, *grid), channels-last
-            h = F.relu(pool(h, 2, ceil_mode=True))
-            grid = tuple(h.shape[2:])
-            h = h.movedim(1, -1).reshape(B, -1)                     # (B, cells * ch)
-            h = torch.addmm(conv.bias.repeat(_numel(grid)), h, _dense_conv(conv, grid))
-        h = h.view(B, _numel(grid), -1).amax(dim=1)
-        return self._head(h)
-
-
-_DENSE_CELLS = 125  # crops of up to 5 x 5 x 5 cells run their convolutions as dense matrices
-_DENSE_INDEX: dict[tuple, torch.Tensor] = {}
-
-
-def _numel(shape) -> int:
-    n = 1
-    for s in shape:
-        n *= s
-    return n
-
-
-def _flat_centre(shape: tuple[int, ...]) -> int:
-    idx = 0
-    for s in shape:
-        idx = idx * s + s // 2
-    return idx
-
-
-def _centre_onehot(feat: torch.Tensor) -> torch.Tensor:
-    onehot = torch.zeros_like(feat)
-    onehot[(slice(None),) + tuple(s // 2 for s in feat.shape[1:])] = 1.0
-    return onehot
-
-
-def _dense_conv(conv: nn.Module, grid: tuple[int, ...]) -> torch.Tensor:
-    """The 3 x 3 (x 3), padding-1 convolution ``conv`` on ``grid`` as a (cells * in, cells * out) matrix:
-    row ``q * in + ci``, column ``p * out + co`` holds ``weight[co, ci, q - p + 1]`` (0 off the kernel)."""
-    cout, cin = conv.weight.shape[:2]
-    key = (grid, cin, cout)
-    if key not in _DENSE_INDEX:
-        ndim = len(grid)
-        cells = torch.stack(torch.meshgrid(*[torch.arange(s) for s in grid], indexing="ij"), -1).reshape(-1, ndim)
-        tap = cells.view(-1, 1, ndim) - cells.view(1, -1, ndim) + 1          # (q, p, ndim)
-        valid = ((tap >= 0) & (tap <= 2)).all(dim=-1)
-        k = torch.zeros(tap.shape[:2], dtype=torch.long)
-        for ax in range(ndim):
-            k = k * 3 + tap[..., ax].clamp(0, 2)
-        kk = 3 ** ndim
-        ci = torch.arange(cin).view(1, cin, 1, 1)
-        co = torch.arange(cout).view(1, 1, 1, cout)
-        idx = (co * cin + ci) * kk + k.view(len(cells), 1, len(cells), 1)     # (q, ci, p, co)
-        idx = torch.where(valid.view(len(cells), 1, len(cells), 1), idx, cout * cin * kk)
-        _DENSE_INDEX[key] = idx.reshape(len(cells) * cin, len(cells) * cout)
-    flat = torch.cat([conv.weight.reshape(-1), conv.weight.new_zeros(1)])
-    return flat[_DENSE_INDEX[key]]
-
 
 def _sigma_init_logit(sigma_max: float, sigma0: float = 0.7) -> float:
     """Logit offset that makes the bounded sigma start at ``sigma0`` (the authors' effective window)."""
     q = min(max((sigma0 - 0.01) / sigma_max, 1e-3), 1 - 1e-3)
     return math.log(q / (1 - q))
-
-
-def window_feature(w_pairs: torch.Tensor, inverse: torch.Tensor, agent_cell: torch.Tensor,
-                   crop: int) -> torch.Tensor:
-    """The value channel of :func:`window_input` alone, (B, *C), for a ``crop > 0`` (the agent's
-    one-hot is then always the crop centre: :meth:`WindowNet.forward_feature`)."""
-    B = inverse.shape[0]
-    shape = tuple(w_pairs.shape[1:])
-    ndim = len(shape)
-    w_pairs = w_pairs.detach()
-    wa = w_pairs.reshape(w_pairs.shape[0], -1)[inverse, _flat(agent_cell, shape)].view(B, *([1] * ndim))
-    bshape = (B,) + (1,) * ndim
-    r = crop // 2
-    padded = F.pad(w_pairs, (r, crop - 1 - r) * ndim, value=float("-inf"))
-    ar = torch.arange(crop)
-    idx = [agent_cell[:, ax].view(bshape) + ar.view(*([1] * (ax + 1)), crop, *([1] * (ndim - ax - 1)))
-           for ax in range(ndim)]
-    w_c = padded[(inverse.view(bshape), *idx)]
-    return torch.nan_to_num(torch.tanh(w_c - wa), nan=-1.0)  # nan: -inf - (-inf)
 
 
 def window_input(w_pairs: torch.Tensor, inverse: torch.Tensor, agent_cell: torch.Tensor,

@@ -55,6 +55,28 @@ def layer_artifacts(lv, command: str) -> dict[str, tuple[dict, dict[str, Any]]]:
     return out
 
 
+# Settings that differ between the seeds of one configuration, or do not change what is trained.
+_NOT_CONFIG = ("seed", "threads", "checkpoint_minutes", "save_replay")
+
+
+def _same_config_version(meta, zoo_dir) -> int | None:
+    """The zoo version whose layers were trained with this configuration (up to the seed) and that has
+    no layer of this seed yet: seeds of one configuration share a version (SPEC §8's mean ± std)."""
+    from hidecli.zoo.artifact import read_meta
+    from hidecli.zoo.zoo import layer_files
+
+    key = {k: v for k, v in meta.config.items() if k not in _NOT_CONFIG}
+    files = layer_files(meta.agent, meta.kind, zoo_dir)
+    taken = {v for (v, s) in files if s == meta.seed}
+    for (v, _), path in sorted(files.items()):
+        if v in taken:
+            continue
+        other = read_meta(path).config
+        if {k: x for k, x in other.items() if k not in _NOT_CONFIG} == key:
+            return v
+    return None
+
+
 def export_run(run_dir: str | os.PathLike, which: str = "best", zoo_dir: str | os.PathLike | None = None,
                version: int | None = None) -> list[Path]:
     """Copy a run's `best` (or `final`) layers into the zoo as new versions; returns the zoo files."""
@@ -69,7 +91,8 @@ def export_run(run_dir: str | os.PathLike, which: str = "best", zoo_dir: str | o
     for f in files:
         art = load_artifact(f)
         m = art.meta
-        v = version if version is not None else next_version(m.agent, m.kind, zoo_dir)
+        v = version if version is not None else (_same_config_version(m, zoo_dir)
+                                                  or next_version(m.agent, m.kind, zoo_dir))
         meta = dataclasses.replace(m, version=int(v), created="", checksum="")
         dest = zoo_path(m.agent, m.kind, int(v), m.seed, zoo_dir)
         if dest.exists():

@@ -1,0 +1,75 @@
+"""Write the results of `hide eval` into the evaluated zoo artifacts' cards (their `evaluation` field).
+
+Only the metadata changes: the tensors, and so the artifact's checksum, stay as they were. Each layer
+gets, per layout, its own seed's result (success rate, episodes, successes) with the protocol, the
+evaluation seed and the layer it was composed with; the file is rewritten atomically.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+from hidecli.errors import ArtifactError
+from hidecli.zoo.artifact import load_artifact, save_artifact
+from hidecli.zoo.refs import resolve
+
+PROTOCOL = "hide eval (SPEC §8): greedy test episodes, one maze per episode for a layout set"
+
+
+def _read_results(path: Path) -> dict[str, Any]:
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ArtifactError(f"{path}: no such evaluation file") from None
+    except (OSError, json.JSONDecodeError) as e:
+        raise ArtifactError(f"{path}: not an evaluation JSON written by hide eval ({e})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("results"), list) or "agent" not in data:
+        raise ArtifactError(f"{path}: field 'results': not an evaluation JSON written by hide eval")
+    return data
+
+
+def record_evaluation(results_path: str | Path, zoo_dir: str | Path | None = None) -> list[Path]:
+    """Record every per-seed result of `results_path` in the zoo artifacts it names (by checksum).
+    Returns the files rewritten. Layers that are not in the local zoo (paths, hub files) are skipped."""
+    data = _read_results(Path(results_path))
+    seeds = data["agent"].get("seeds", []) if isinstance(data["agent"], dict) else []
+    layers: dict[str, dict[str, Any]] = {}  # checksum -> {"ref", "other"}
+    for entry in seeds:
+        p, c = entry.get("planner", {}), entry.get("controller", {})
+        for mine, other in ((p, c), (c, p)):
+            if mine.get("source") == "zoo" and mine.get("zoo"):
+                layers[mine["checksum"]] = {"ref": mine["zoo"], "with": other.get("ref")}
+    updates: dict[str, dict[str, Any]] = {k: {} for k in layers}
+    for res in data["results"]:
+        for ps in res.get("per_seed", []):
+            for key in ("planner", "controller"):
+                checksum = ps.get(key)
+                if checksum in updates:
+                    updates[checksum][res["layout"]] = {
+                        "success_rate": float(ps["success_rate"]),
+                        "episodes": int(ps["episodes"]),
+                        "successes": int(ps["successes"]),
+                        "mean_steps": ps.get("mean_steps"),
+                        "episode_seed": res.get("episode_seed"),
+                        "composed_with": layers[checksum]["with"],
+                        "protocol": PROTOCOL,
+                        "versions": data.get("versions", {}),
+                    }
+    written = []
+    for checksum, evaluation in updates.items():
+        if not evaluation:
+            continue
+        resolved = resolve(layers[checksum]["ref"], zoo_dir=zoo_dir)
+        art = load_artifact(resolved)
+        if art.checksum != checksum:
+            raise ArtifactError(f"{art.path}: checksum {art.checksum} differs from the evaluated layer "
+                                f"{checksum}; re-run hide eval")
+        merged = dict(art.meta.evaluation)
+        merged.update(evaluation)
+        meta = dataclasses.replace(art.meta, evaluation=merged, created=art.meta.created)
+        save_artifact(art.path, art.tensors, meta)
+        written.append(Path(art.path))
+    return written
