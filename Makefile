@@ -21,12 +21,8 @@ install: $(BIN)/hide
 # them on the complex mazes and 50 random mazes (table, JSON, CSV), and render one episode per layout.
 DEMO := demo-output
 demo: install
-	mkdir -p $(DEMO)
 	$(BIN)/hide zoo list
-	$(BIN)/hide compose --planner ball --controller ball --out $(DEMO)/ball+ball.json
-	$(BIN)/hide eval $(DEMO)/ball+ball.json --episodes 50 \
-		--layouts complex-training,complex-backward,complex-flipped,random-500 \
-		--json $(DEMO)/eval.json --csv $(DEMO)/eval.csv --video $(DEMO)
+	$(BIN)/hide demo --out $(DEMO)
 
 test: install
 	$(BIN)/python -m pytest -q
