@@ -155,13 +155,7 @@ class Run:
         new = [k for k in row if k not in header]
         if new or not p.exists():
             header = header + new
-            rows = self._read_rows() if p.exists() else []
-            buf = io.StringIO()
-            w = csv.DictWriter(buf, fieldnames=header, restval="")
-            w.writeheader()
-            w.writerows(rows)
-            atomic_write_text(p, buf.getvalue())
-            self._header = header
+            self._rewrite_progress(header, self._read_rows() if p.exists() else [])
         with open(p, "a", encoding="utf-8", newline="") as f:
             csv.DictWriter(f, fieldnames=header, restval="").writerow(row)
         self._tensorboard(row)
@@ -181,11 +175,15 @@ class Run:
         rows = [r for r in self._read_rows() if int(r["episode"]) <= episodes]
         with open(p, encoding="utf-8", newline="") as f:
             header = next(csv.reader(f), [])
+        self._rewrite_progress(header, rows)
+
+    def _rewrite_progress(self, header: list[str], rows: list[dict[str, str]]) -> None:
+        """Replace progress.csv atomically with `rows` under `header`."""
         buf = io.StringIO()
         w = csv.DictWriter(buf, fieldnames=header, restval="")
         w.writeheader()
         w.writerows(rows)
-        atomic_write_text(p, buf.getvalue())
+        atomic_write_text(self._progress_path(), buf.getvalue())
         self._header = header
 
     def _tensorboard(self, row: dict[str, Any]) -> None:

@@ -496,13 +496,19 @@ def verify_file(path: str | Path, *, where: str | None = None) -> tuple[Artifact
     path = Path(path)
     where = where or str(path)
     data = _read_bytes(path, where)
+    _parsed, meta = _parse_verified(data, where)
+    return meta, hashlib.sha256(data).hexdigest()
+
+
+def _parse_verified(data: bytes, where: str) -> "tuple[_Parsed, ArtifactMeta]":
+    """Parse an artifact's bytes and check its tensors against the checksum in its metadata."""
     parsed = _parse(data, where)
     meta = _meta_of(parsed, where)
     got = _checksum_entries(parsed.entries())
     if got != meta.checksum:
         raise ArtifactError(f"{where}: checksum mismatch: the metadata says {meta.checksum[:19]}..., the tensors "
                             f"hash to {got[:19]}... (the file was corrupted or edited)")
-    return meta, hashlib.sha256(data).hexdigest()
+    return parsed, meta
 
 
 def load_artifact(ref: "str | Path | Resolved", *, kind: str | None = None,
@@ -526,12 +532,7 @@ def load_artifact(ref: "str | Path | Resolved", *, kind: str | None = None,
         src = resolve(ref, kind=kind, zoo_dir=zoo_dir)
     where = src.display
     data = _read_bytes(src.path, where)
-    parsed = _parse(data, where)
-    meta = _meta_of(parsed, where)
-    got = _checksum_entries(parsed.entries())
-    if got != meta.checksum:
-        raise ArtifactError(f"{where}: checksum mismatch: the metadata says {meta.checksum[:19]}..., the tensors "
-                            f"hash to {got[:19]}... (the file was corrupted or edited)")
+    parsed, meta = _parse_verified(data, where)
     if kind is not None and meta.kind != kind:
         raise ArtifactError(f"{where}: is a {meta.kind} ({meta.agent}), a {kind} was asked for")
     try:
