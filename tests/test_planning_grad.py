@@ -54,3 +54,24 @@ def test_fast_update_has_reference_gradients(ndim, shape, pairs, window, converg
     for name in g_ref:
         err = (g_fast[name] - g_ref[name]).norm() / g_ref[name].norm().clamp(min=1e-12)
         assert err < 1e-5, (name, float(err))
+
+
+@pytest.mark.parametrize("all_done", [False, True])
+def test_fast_update_with_pair_ids_and_terminal_batches(all_done):
+    """Pair ids from the caller (as training passes them) and batches without a live transition
+    (no target propagation at all) give the reference loss and gradients too."""
+    rng = np.random.default_rng(5)
+    torch.manual_seed(5)
+    learner = PlannerLearner(Planner(PlannerConfig(window="learned", converge=True)))
+    learner.update(batch(rng, 64, (14, 12), 6))
+    b = batch(rng, 128, (14, 12), 6)
+    if all_done:
+        b["done"][:] = 1.0
+    from hidecli.planning.planner import unique_pairs
+    b["pair"] = unique_pairs(torch.from_numpy(b["maps"]))[1].numpy() + 100  # any equal-means-equal ids
+    l_fast, g_fast = grads(learner, b, True)
+    l_ref, g_ref = grads(learner, b, False)
+    assert abs(l_fast - l_ref) <= 1e-5 * abs(l_ref)
+    for name in g_ref:
+        err = (g_fast[name] - g_ref[name]).norm() / g_ref[name].norm().clamp(min=1e-12)
+        assert err < 1e-5, (name, float(err))

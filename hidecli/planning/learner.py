@@ -16,10 +16,15 @@ The target starts as a copy and follows by soft updates (``tau``) after every up
 planner parameters (propagation convolutions and window network), MSE.
 
 Speed (``benchmarks/planner_update.py``): the fast path (``fast=True``) propagates once per distinct
-(map, goal) pair with :class:`~hidecli.planning.mvprop.MaxPlusPropagation` and computes windows on a small
-block around each agent; ``fast=False`` is the plain-autograd reference (one propagation per sample,
+(map, goal) pair with :mod:`~hidecli.planning.mvprop`'s hand-written backward and computes windows on a
+small block around each agent. The target planner runs first, only for the pairs of live transitions and
+without gradient; its per-pair step counts are the online propagation's hint (pairs that converge
+together share a chunk, which stops at its fixed point), and the online propagation returns the values
+at ``cell(a)`` with their gradient directly (:func:`~hidecli.planning.mvprop.propagate_at`: its backward
+starts from those cells). ``fast=False`` is the plain-autograd reference (one propagation per sample,
 whole-map windows) with the same loss and gradients (``tests/test_planning_grad.py``). It is CPU code;
-``torch.set_num_threads(1)`` is best when anything else runs (its ops are small).
+``torch.set_num_threads(1)`` is best when anything else runs (its ops are small). The window network
+(the same in both paths) costs about as much as everything else together on batches of few pairs.
 
 Batch (a dict of tensors or numpy arrays, B transitions):
 
@@ -52,6 +57,13 @@ from hidecli.planning.planner import Planner, agent_cells, unique_pairs
 from hidecli.planning.window import _flat
 
 BATCH_KEYS = ("maps", "agent", "action", "reward", "next_agent", "done")
+
+
+def _numel(shape: tuple[int, ...]) -> int:
+    n = 1
+    for s in shape:
+        n *= s
+    return n
 
 
 def _t(x, dtype=torch.float32):
@@ -87,10 +99,12 @@ class PlannerLearner:
         shape = tuple(maps.shape[2:])
 
         live = (done < 0.5).nonzero().squeeze(1)  # terminal transitions need no a'
+        point = agent + action if cfg.relative else action
+        a_flat = _flat(agent_cells(point, shape), shape)  # cell(a), flat
         # target values (no gradient): per sample for the reference; for the fast path only for the
-        # pairs of live transitions, then the online values (with gradient) per distinct pair,
-        # propagated in the order of the target's step counts (pairs that converge together share a
-        # chunk: the online maps converge almost as the target's, and the order changes no value)
+        # pairs of live transitions, then the online values (with gradient) per distinct pair, with the
+        # target's step counts as a hint (the online maps converge almost as the target's: pairs that
+        # converge together share a chunk; it changes no value)
         if fast:
             pairs = unique_pairs(maps, pair)
             N = int(pairs[0].numel())
@@ -98,23 +112,26 @@ class PlannerLearner:
             used = torch.zeros(N, dtype=torch.bool)
             used[pairs[1][live]] = True
             live_pairs = used.nonzero().squeeze(1)
-            order, w_t, inv_t = None, None, None
+            hint, w_t, inv_t = None, None, None
             if live_pairs.numel():
                 w_t, steps_t = target.pair_values(maps, pairs[0][live_pairs])
                 inv_t = torch.full((N,), -1, dtype=torch.long)
                 inv_t[live_pairs] = torch.arange(live_pairs.numel())
                 inv_t = inv_t[pairs[1]]  # sample -> row of w_t (live samples only)
-                key = torch.zeros(N, dtype=torch.long)
-                key[live_pairs] = steps_t
-                order = torch.argsort(key, stable=True)
-            w, inverse = online.log_values(maps, fast=True, pairs=pairs, order=order)
+                hint = torch.zeros(N, dtype=torch.long)
+                hint[live_pairs] = steps_t
+            # only the values at cell(a) need a gradient
+            inverse = pairs[1]
+            w, w_a = online.values_at(maps, pairs, inverse * _numel(shape) + a_flat, hint=hint)
         else:
             free = maps[:, 0]  # occupancy per sample
             with torch.no_grad():
                 w_t, inv_t = target.log_values(maps, fast=False)
             w, inverse = online.log_values(maps, fast=False)
+            w_a = w.reshape(w.shape[0], -1)[inverse, a_flat]
+        w_det = w.detach()
+        win = online.window(w_det, inverse, agent, local=fast)
         with torch.no_grad():
-            w_det = w.detach()
             y = reward.clone()
             if live.numel():
                 inv_live, nxt_live = inverse[live], next_agent[live]
@@ -126,11 +143,7 @@ class PlannerLearner:
                 y[live] = reward[live] + self.gamma * H * (torch.exp(v_next) - 1.0)
             y = y.clamp(-H, 0.0)
 
-        point = agent + action if cfg.relative else action
-        a_cell = agent_cells(point, shape)
-        w_a = w.reshape(w.shape[0], -1)[inverse, _flat(a_cell, shape)]
-        win = online.window(w_det, inverse, agent, local=fast)
-        m_a = online.mask_at(win, a_cell)
+        m_a = online.mask_at(win, agent_cells(point, shape))
         sigma = win.sigma
         q = H * (m_a * torch.exp(w_a) - 1.0)
         loss = F.mse_loss(q, y)

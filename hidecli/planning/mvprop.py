@@ -22,7 +22,11 @@ Two implementations of the same function:
   (separable 3-wide ``amax`` over unfolded views), keeping the history of ``w``; a chunk stops at its
   fixed point. Its backward follows, from every cell that receives gradient, the single winning neighbour
   back in time (each ``w_t`` depends on exactly one ``w_{t-1}`` cell plus one ``log p`` term), so its cost
-  is that of the cells the loss reads, not of the maps.
+  is that of the cells the loss reads, not of the maps. :func:`propagate_at` is the same when only the
+  values at a few given cells need a gradient (the TD loss reads one cell per sample);
+  :func:`propagate_values` runs it without gradient and also estimates each map's number of steps,
+  a ``hint`` for a later propagation of the same maps (chunks of maps that converge together stop
+  together; the online planner after the target's in the learner).
 
 Both are CPU code built from many small ops: ``torch.set_num_threads(1)`` suits them best whenever
 anything else runs on the machine (two threads on a busy CPU made them ~10x slower here).
@@ -170,22 +174,6 @@ _WORKSPACE = _Workspace()
 _CHUNK = 36  # history steps per buffer (K = 35 -> one buffer)
 
 
-def _step(P: torch.Tensor, P_inner: torch.Tensor, lp: torch.Tensor, out: torch.Tensor,
-          bufs: list[torch.Tensor]) -> None:
-    """One propagation step on one chunk, channels-last.
-
-    ``P`` (*(S+2), n) holds ``w_{t-1}`` with a -inf border (``P_inner`` its interior view); ``lp``
-    (*S, n); writes ``w_t`` into ``out`` (a (*S, n) view, the interior of the next padded buffer). The
-    3 x 3 (x 3) max is separable: one 3-wide ``amax`` over an unfolded view per axis.
-    """
-    cur = P
-    for ax, buf in enumerate(bufs):
-        torch.amax(cur.unfold(ax, 3, 1), dim=-1, out=buf)
-        cur = buf
-    cur.add_(lp)
-    torch.maximum(P_inner, cur, out=out)
-
-
 def _scratch(shape: tuple[int, ...], ndim: int) -> list[torch.Tensor]:
     """Buffers for the separable pooling: after axis k, axes <= k are unpadded."""
     bufs = []
@@ -197,6 +185,7 @@ def _scratch(shape: tuple[int, ...], ndim: int) -> list[torch.Tensor]:
 
 
 _CHECK_FROM = 12  # look for a fixed point every 2nd step from here (maps converge in ~15-30 steps)
+_HINT_MARGIN = 4  # with step hints, a chunk looks for its fixed point from 4 steps before its largest
 _CHUNK_FLOATS = 100_000  # one chunk's padded map stack: ~400 KB, so a step's working set stays in L2
 
 
@@ -226,20 +215,22 @@ class _History:
 
 
 def _forward_values(logp: torch.Tensor, goal: torch.Tensor, iterations: int, converge: bool,
-                    max_iterations: int | None, keep_history: bool, order: torch.Tensor | None = None,
+                    max_iterations: int | None, keep_history: bool, hint: torch.Tensor | None = None,
                     estimate: bool = False):
     """Run the propagation chunk by chunk (each chunk runs all its steps while it sits in cache).
 
-    Returns ``(w (N, *S), history or None, steps per chunk (C,) list, n per chunk, estimate)``. A
+    Returns ``(w (N, *S), history or None, steps per chunk (C,) list, n per chunk, estimate, order)``. A
     chunk stops at a fixed point (``w_t == w_{t-1}``): every later step would keep every cell, so
     stopping changes neither the values nor the gradients.
 
-    ``order`` (N,) a permutation: the maps are propagated in that order (position ``c * n + j`` of the
-    order is map ``j`` of chunk ``c``), and a chunk runs as many steps as its slowest map, so maps that
-    converge in about as many steps are best neighbours (e.g. by an earlier run's ``estimate``). It
-    changes no value. ``estimate=True`` also returns, per map (N,), about the step at which it stopped
-    changing (the first check at which the sum of its candidate values was the same as at the
-    previous check), else ``None``.
+    ``hint`` (N,): about how many steps each map needs (an earlier run's ``estimate`` for the same
+    maps, e.g. the target planner's for the online planner's). The maps are then propagated in that
+    order (a chunk runs as many steps as its slowest map, so maps that converge together are best
+    neighbours; position ``c * n + j`` of ``order`` is map ``j`` of chunk ``c``), and a chunk looks for
+    its fixed point only from a few steps before its largest hint. Neither changes any value.
+    ``estimate=True`` also returns, per map (N,), about the step at which it stopped changing (the
+    first check at which the sum of its candidate values was the same as at the previous check), else
+    ``None``; ``order`` is ``None`` for the identity.
     """
     ndim = logp.dim() - 1
     N = logp.shape[0]
@@ -247,8 +238,12 @@ def _forward_values(logp: torch.Tensor, goal: torch.Tensor, iterations: int, con
     padS = tuple(s + 2 for s in S)
     C, n = _chunking(N, _numel(padS))
     lp_in = logp.detach().float()
-    if order is not None:
-        order = order.long()
+    order, check_from = None, [_CHECK_FROM] * C
+    if hint is not None:
+        hint = hint.long()
+        order = torch.argsort(hint, stable=True)
+        top = hint[order].tolist()
+        check_from = [max(_CHECK_FROM, top[min(N, c * n + n) - 1] - _HINT_MARGIN) for c in range(C)]
     inner = tuple(slice(1, -1) for _ in range(ndim))
     limit = max_iterations if max_iterations is not None else max(iterations, _numel(S))
     total = max(iterations, limit) if converge else iterations
@@ -259,35 +254,54 @@ def _forward_values(logp: torch.Tensor, goal: torch.Tensor, iterations: int, con
     if not keep_history:
         ping = [torch.full(padS + (n,), NEG_INF), torch.full(padS + (n,), NEG_INF)]
     est = torch.empty((C, n), dtype=torch.long) if estimate else None
+    # One step on one chunk, channels-last: the padded (*(S+2), n) buffer ``cur`` holds w_{t-1} with a
+    # -inf border; the 3 x 3 (x 3) max is separable (one 3-wide ``amax`` over an unfolded view per
+    # axis, into ``bufs``), then + log p, then the maximum with w_{t-1} goes into the interior of the
+    # next buffer. A step is only ~4 array operations, so every view that can be made once is made
+    # once: a buffer's views are (buffer, interior, unfolded along axis 0).
+    amax, maximum, equal = torch.amax, torch.maximum, torch.equal
+    later = [b.unfold(ax + 1, 3, 1) for ax, b in enumerate(bufs[:-1])]  # pooling passes after the first
+    last = bufs[-1]
+    if not keep_history:
+        ping_views = [(b, b[inner], b.unfold(0, 3, 1)) for b in ping]
     steps = []
     for c in range(C):
         k = min(n, N - c * n)
         rows = order[c * n:c * n + k] if order is not None else slice(c * n, c * n + k)
-        slot = (lambda t: hist.view(t)[c]) if keep_history else (lambda t: ping[t % 2])
-        cur = slot(0)
-        cur_inner = cur[inner]
+        if keep_history:
+            def views(t, c=c):
+                b = hist.view(t)[c]
+                return b, b[inner], b.unfold(0, 3, 1)
+        else:
+            def views(t):
+                return ping_views[t % 2]
+        cur, cur_inner, cur_unf = views(0)
         lpc[..., :k] = lp_in[rows].movedim(0, -1)
         cur_inner[..., :k] = initial_values(goal[rows]).movedim(0, -1)
         if k < n:
             lpc[..., k:] = 0.0
             cur_inner[..., k:] = NEG_INF
         t = 0
+        start = check_from[c]
         if estimate:
             sums, at = [], []
         while t < total:
-            nxt = slot(t + 1)
-            nxt_inner = nxt[inner]
-            _step(cur, cur_inner, lpc, nxt_inner, bufs)
+            nxt, nxt_inner, nxt_unf = views(t + 1)
+            amax(cur_unf, dim=-1, out=bufs[0])
+            for ax in range(1, ndim):
+                amax(later[ax - 1], dim=-1, out=bufs[ax])
+            last.add_(lpc)
+            maximum(cur_inner, last, out=nxt_inner)
             t += 1
             # whole padded buffers (contiguous; equal -inf borders) compare fastest
-            if t >= iterations or (t >= _CHECK_FROM and t % 2 == 0):
-                if torch.equal(nxt, cur):
+            if t >= iterations or (t >= start and t % 2 == 0):
+                if equal(nxt, cur):
                     cur, cur_inner = nxt, nxt_inner
                     break
                 if estimate:  # a hint only: sums of the candidate values (contiguous, cheap)
-                    sums.append(bufs[-1].view(-1, n).sum(0))
+                    sums.append(last.view(-1, n).sum(0))
                     at.append(t)
-            cur, cur_inner = nxt, nxt_inner
+            cur, cur_inner, cur_unf = nxt, nxt_inner, nxt_unf
         vals = cur_inner[..., :k].movedim(-1, 0)
         if order is not None:
             w.index_copy_(0, rows, vals)
@@ -308,21 +322,7 @@ def _forward_values(logp: torch.Tensor, goal: torch.Tensor, iterations: int, con
             est = torch.empty_like(est).index_copy_(0, order, est)
         else:
             est = est.clone()
-    return w, hist, steps, n, est
-
-
-def goal_order(goal: torch.Tensor) -> torch.Tensor:
-    """A propagation order (see :func:`_forward_values`): maps by the Chebyshev distance from their
-    first goal cell to the farthest map corner, which roughly sets how many steps they need."""
-    N = goal.shape[0]
-    S = tuple(goal.shape[1:])
-    idx = goal.reshape(N, -1).argmax(dim=1)
-    ecc = torch.zeros(N, dtype=torch.long)
-    for ax in range(len(S) - 1, -1, -1):
-        coord = idx % S[ax]
-        idx = idx // S[ax]
-        ecc = torch.maximum(ecc, torch.maximum(coord, S[ax] - 1 - coord))
-    return torch.argsort(ecc, stable=True)
+    return w, hist, steps, n, est, order
 
 
 def _numel(S) -> int:
@@ -343,10 +343,10 @@ class MaxPlusPropagation(torch.autograd.Function):
     """``w = propagate(logp)``; gradient with respect to ``logp`` only (``goal`` is data)."""
 
     @staticmethod
-    def forward(ctx, logp, goal, iterations, converge, max_iterations, order=None):
+    def forward(ctx, logp, goal, iterations, converge, max_iterations, hint=None):
         with torch.no_grad():
-            w, hist, steps, n, _ = _forward_values(logp, goal, iterations, converge, max_iterations,
-                                                   keep_history=ctx.needs_input_grad[0], order=order)
+            w, hist, steps, n, _, order = _forward_values(logp, goal, iterations, converge, max_iterations,
+                                                          keep_history=ctx.needs_input_grad[0], hint=hint)
         ctx.hist, ctx.steps, ctx.n, ctx.order = hist, steps, n, order
         ctx.save_for_backward(logp, w)
         return w
@@ -356,35 +356,66 @@ class MaxPlusPropagation(torch.autograd.Function):
         logp, w = ctx.saved_tensors
         hist, ctx.hist = ctx.hist, None
         try:
-            grad = _trace_back(hist, logp.detach(), w, grad_w, ctx.steps, ctx.n, ctx.order)
+            N = logp.shape[0]
+            g = grad_w.reshape(N, -1)
+            nz = torch.nonzero(g)
+            grad = _trace_back(hist, logp.detach(), w, nz[:, 0], nz[:, 1], g[nz[:, 0], nz[:, 1]],
+                               ctx.steps, ctx.n, ctx.order)
         finally:
             hist.release()
         return grad, None, None, None, None, None
 
 
-def _trace_back(hist: _History, logp, w, grad_w, steps: list[int], n: int, order: torch.Tensor | None = None):
-    """Follow each cell with nonzero gradient back along its single winning path.
+class MaxPlusPropagationAt(torch.autograd.Function):
+    """``(w, w.view(-1)[at])`` with the gradient through the second only (see :func:`propagate_at`)."""
+
+    @staticmethod
+    def forward(ctx, logp, goal, at, iterations, converge, max_iterations, hint=None):
+        with torch.no_grad():
+            w, hist, steps, n, _, order = _forward_values(logp, goal, iterations, converge, max_iterations,
+                                                          keep_history=ctx.needs_input_grad[0], hint=hint)
+        ctx.hist, ctx.steps, ctx.n, ctx.order = hist, steps, n, order
+        ctx.save_for_backward(logp, w, at)
+        ctx.mark_non_differentiable(w)
+        return w, w.view(-1)[at]
+
+    @staticmethod
+    def backward(ctx, _grad_w, grad_at):
+        logp, w, at = ctx.saved_tensors
+        hist, ctx.hist = ctx.hist, None
+        try:
+            M = w[0].numel()
+            keep = (grad_at != 0).nonzero().squeeze(1)
+            grad = _trace_back(hist, logp.detach(), w, at[keep] // M, at[keep] % M, grad_at[keep],
+                               ctx.steps, ctx.n, ctx.order)
+        finally:
+            hist.release()
+        return grad, None, None, None, None, None, None
+
+
+def _trace_back(hist: _History, logp, w, n_idx, cell, val, steps: list[int], n: int,
+                order: torch.Tensor | None = None):
+    """``d loss / d logp`` for upstream gradients ``val`` at the cells ``(n_idx, cell)`` (map, flat
+    cell; repeats add up): each is followed back along its single winning path.
 
     Flat indices into one step's history ``(C, *(S+2), n)``: ``q = (c * P + padded_pos) * n + j`` for
     the map at position ``c * n + j`` of the propagation ``order``. Going back from step ``t`` to
     ``t - 1``, a path at ``q`` (value ``w_t(q)``, known) moves to the first maximum of the 3 x 3 (x 3)
     window of ``w_{t-1}`` around it iff the cell was updated at step ``t``, i.e. iff
     ``w_t(q) != w_{t-1}(q)`` (an update strictly increases the value, no update keeps it), and the
-    update's ``log p`` term is that of ``q``. Paths are sorted by their chunk's step count, so that at
-    step ``t`` the paths of chunks that had stopped before ``t`` are simply left out. The visited cells
-    are mapped back to ``logp``'s layout once, at the end.
+    update's ``log p`` term is that of ``q``. A path first moves at the step ``u`` where its start
+    cell got its final value (values only grow: found by bisection in the history, when it is one
+    block), so paths are sorted by ``u`` and at step ``t`` only those with ``u >= t`` are followed.
+    The visited cells are mapped back to ``logp``'s layout once, at the end.
     """
     N = logp.shape[0]
     S = tuple(logp.shape[1:])
     ndim = len(S)
     M = _numel(S)
-    g = grad_w.reshape(N, M)
-    nz = torch.nonzero(g)
-    if nz.numel() == 0 or max(steps) == 0:
+    if n_idx.numel() == 0 or max(steps) == 0:
         return torch.zeros_like(logp)
-    n_idx, cell = nz[:, 0], nz[:, 1]
-    val = g[n_idx, cell].float()
-    cur = w.reshape(N, M)[n_idx, cell]                               # w_T at the start cells
+    val = val.float()
+    cur = w.reshape(N, M)[n_idx, cell]                               # final values at the start cells
     padS = tuple(s + 2 for s in S)
     P = _numel(padS)
     pstride = [1] * ndim
@@ -403,22 +434,27 @@ def _trace_back(hist: _History, logp, w, grad_w, steps: list[int], n: int, order
         pos = n_idx
     chunk, j = pos // n, pos % n
     q = (chunk * P + ppos) * n + j
-    steps_t = torch.tensor(steps)
-    active = None
-    if len(set(steps)) > 1:
-        srt = torch.argsort(steps_t[chunk], descending=True, stable=True)
-        q, val, cur = q[srt], val[srt], cur[srt]
-        # active[t]: how many paths (a prefix) belong to chunks that ran step t
-        active = torch.searchsorted(-steps_t[chunk][srt], -torch.arange(max(steps) + 1), right=True).tolist()
+    T, Q = max(steps), q.numel()
+    first = torch.tensor(steps)[chunk]                               # the last step each path's chunk ran
+    if T < _CHUNK:  # one history block: bisect for the step at which each start cell became final
+        flat, L = hist.blocks[0].view(-1), hist.blocks[0][0].numel()
+        lo = torch.zeros_like(first)
+        for _ in range(max(1, int(T).bit_length())):
+            mid = (lo + first) // 2
+            final = flat[mid * L + q] == cur
+            first = torch.where(final, mid, first)
+            lo = torch.where(final, lo, mid + 1)
+    srt = torch.argsort(first, descending=True, stable=True)
+    q, val, cur = q[srt], val[srt], cur[srt]
+    # active[t]: how many paths (a prefix) have started moving by step t (going back)
+    active = torch.searchsorted(-first[srt], -torch.arange(T + 1), right=True).tolist()
     offs = _offsets(ndim)
     off_q = torch.tensor([sum(o * st for o, st in zip(off, pstride)) * n for off in offs])
-    centre = offs.index((0,) * ndim)
     off_col = off_q.unsqueeze(1)
-    T, Q = max(steps), q.numel()
     where = torch.empty((T, Q), dtype=torch.long)   # the cell of each path before each step
     moved = torch.zeros((T, Q), dtype=torch.bool)
     for t in range(T, 0, -1):
-        k = active[t] if active is not None else Q
+        k = active[t]
         if k == 0:
             continue
         qk, ck = q[:k], cur[:k]
@@ -449,22 +485,32 @@ def _trace_back(hist: _History, logp, w, grad_w, steps: list[int], n: int, order
 
 
 def propagate(logp: torch.Tensor, goal: torch.Tensor, iterations: int = 35, converge: bool = False,
-              max_iterations: int | None = None, order: torch.Tensor | None = None) -> torch.Tensor:
+              max_iterations: int | None = None, hint: torch.Tensor | None = None) -> torch.Tensor:
     """Fast max-plus propagation: ``logp``, ``goal`` (N, *S) -> ``w`` (N, *S) (log of 1 + value).
 
     Differentiable with respect to ``logp``. ``converge`` keeps stepping after ``iterations`` until
-    nothing changes (bounded by ``max_iterations``, default the number of cells). ``order``: the order
-    in which the maps are propagated (a speed hint, see :func:`_forward_values`; no value changes).
+    nothing changes (bounded by ``max_iterations``, default the number of cells). ``hint`` (N,): about
+    how many steps each map needs, e.g. :func:`propagate_values`'s estimate for the same maps (a speed
+    hint, see :func:`_forward_values`; no value changes).
     """
-    return MaxPlusPropagation.apply(logp, goal, int(iterations), bool(converge), max_iterations, order)
+    return MaxPlusPropagation.apply(logp, goal, int(iterations), bool(converge), max_iterations, hint)
+
+
+def propagate_at(logp: torch.Tensor, goal: torch.Tensor, at: torch.Tensor, iterations: int = 35,
+                 converge: bool = False, max_iterations: int | None = None,
+                 hint: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`propagate` when only a few values need a gradient: ``(w, w.view(-1)[at])``, ``w``
+    (N, *S) without gradient and the values at the flat indices ``at`` (B,) with it (the backward then
+    starts from those cells, with no dense gradient of ``w`` to scan)."""
+    return MaxPlusPropagationAt.apply(logp, goal, at.long(), int(iterations), bool(converge), max_iterations, hint)
 
 
 @torch.no_grad()
 def propagate_values(logp: torch.Tensor, goal: torch.Tensor, iterations: int = 35, converge: bool = False,
-                     max_iterations: int | None = None, order: torch.Tensor | None = None):
+                     max_iterations: int | None = None, hint: torch.Tensor | None = None):
     """:func:`propagate` without gradient, also returning per map (N,) about the step at which its
-    values stopped changing: as ``order=torch.argsort(estimate)``, it groups maps that converge
-    together for a later propagation of the same maps (e.g. the online planner after the target)."""
-    w, _, _, _, est = _forward_values(logp, goal, int(iterations), bool(converge), max_iterations,
-                                      keep_history=False, order=order, estimate=True)
+    values stopped changing: the ``hint`` for a later propagation of the same maps (e.g. the online
+    planner's after the target's)."""
+    w, _, _, _, est, _ = _forward_values(logp, goal, int(iterations), bool(converge), max_iterations,
+                                         keep_history=False, hint=hint, estimate=True)
     return w, est

@@ -194,25 +194,34 @@ class Planner(nn.Module):
                             f"got shape {tuple(maps.shape)}")
         return maps[:, 0].float(), maps[:, 1].float()
 
-    def log_values(self, maps: torch.Tensor, pair=None, fast: bool = True, pairs=None, order=None):
+    def log_values(self, maps: torch.Tensor, pair=None, fast: bool = True, pairs=None, hint=None):
         """Log values per distinct pair: ``w`` (N, *S), ``inverse`` (B,) mapping samples to pairs.
 
         ``pair``: optional ids (see :func:`unique_pairs`); ``pairs``: an already computed
         ``unique_pairs`` result. ``fast=False`` is the plain-autograd reference: one propagation per
-        sample, no de-duplication. ``order`` (N,): the order in which the pairs are propagated, a speed
-        hint (see :func:`hidecli.planning.mvprop.propagate`) that changes no value.
+        sample, no de-duplication. ``hint`` (N,): about how many propagation steps each pair needs, a
+        speed hint (see :func:`hidecli.planning.mvprop.propagate`) that changes no value.
         """
         occ, goal = self._split(maps)
         cfg = self.config
         if fast:
             reps, inverse = pairs if pairs is not None else unique_pairs(maps, pair)
             logp = self.prop(occ[reps])
-            w = mvprop.propagate(logp, goal[reps], cfg.K, cfg.converge, order=order)
+            w = mvprop.propagate(logp, goal[reps], cfg.K, cfg.converge, hint=hint)
             return w, inverse
         logp = self.prop(occ)
         steps = mvprop.count_iterations(logp, goal, cfg.K, cfg.converge) if cfg.converge else cfg.K
         w = mvprop.propagate_reference(logp, goal, steps)
         return w, torch.arange(maps.shape[0])
+
+    def values_at(self, maps: torch.Tensor, pairs, at: torch.Tensor, hint=None):
+        """The fast path's values when only a few need a gradient: ``w`` (N, *S) per distinct pair
+        (``pairs``: a :func:`unique_pairs` result), without gradient, and ``w.view(-1)[at]`` with it
+        (:func:`hidecli.planning.mvprop.propagate_at`; ``hint`` as for :meth:`log_values`)."""
+        occ, goal = self._split(maps)
+        reps = pairs[0]
+        logp = self.prop(occ[reps])
+        return mvprop.propagate_at(logp, goal[reps], at, self.config.K, self.config.converge, hint=hint)
 
     @torch.no_grad()
     def pair_values(self, maps: torch.Tensor, reps: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -181,6 +181,16 @@ def _quad(d: list[torch.Tensor], C: torch.Tensor) -> torch.Tensor:
     return quad
 
 
+def _neg_half_quad(d: list[torch.Tensor], C: torch.Tensor) -> torch.Tensor:
+    """``-quad / 2`` (:func:`_quad`); in 2-D with two full-size operations only (the offsets broadcast
+    per axis: the second substitution row and the sum of squares are the only full-size results)."""
+    if len(d) != 2:
+        return -0.5 * _quad(d, C)
+    y0 = d[0] / _bc(C[:, 0, 0], d[0])
+    y1 = d[1] / _bc(C[:, 1, 1], d[1]) - y0 * _bc(C[:, 1, 0] / C[:, 1, 1], y0)
+    return torch.addcmul(-0.5 * (y0 * y0), y1, y1, value=-0.5)
+
+
 def _bc(v: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
     return v.view(-1, *([1] * (like.dim() - 1)))
 
@@ -306,8 +316,9 @@ def window_scores(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tens
         d = _axis_offsets(agent, shape)
     else:
         d = [(c.float() + 0.5) - agent[:, ax].view(B, *([1] * ndim)) for ax, c in enumerate(box.coords)]
-    lq = (-0.5 * _quad(d, cholesky_factor(sigma, corr))).reshape(B, -1)
+    lq = _neg_half_quad(d, cholesky_factor(sigma, corr)).reshape(B, -1)
     top = lq.detach().amax(dim=1, keepdim=True)
+    # clamped: exp underflowing into denormals is ~50x slower on CPU (it changes the sum by < 1e-30)
     lse = top + torch.log(torch.exp((lq - top).clamp(min=-80.0)).sum(dim=1, keepdim=True))
     M = 1
     for s in shape:
