@@ -26,6 +26,13 @@ from hidecli.control import Controller
 from hidecli.errors import HideError
 
 
+def needs_new_subgoal(target, age: int, pos: np.ndarray, threshold: float, horizon: int) -> bool:
+    """The planner proposes again when there is no subgoal, the controller has spent its H steps on it,
+    or it is reached (L-infinity within the subgoal threshold). One rule for HierarchicalAgent and the
+    evaluation's HierarchicalPolicy."""
+    return target is None or age >= horizon or float(np.max(np.abs(pos - target))) < threshold
+
+
 class HierarchicalAgent:
     """A planner and a controller composed through the relative-subgoal seam (greedy)."""
 
@@ -110,8 +117,8 @@ class HierarchicalAgent:
         if len(self.targets) != n:
             self.reset(n)
         pos = [np.asarray(o["achieved_goal"], dtype=np.float64) for o in observations]
-        replan = [i for i in range(n) if self.targets[i] is None or self.steps[i] >= self.horizon
-                  or np.max(np.abs(pos[i] - self.targets[i])) < envs[i].unwrapped.subgoal_threshold]
+        replan = [i for i in range(n) if needs_new_subgoal(self.targets[i], self.steps[i], pos[i],
+                                                           envs[i].unwrapped.subgoal_threshold, self.horizon)]
         if replan:
             u = [envs[i].unwrapped for i in replan]
             maps = np.stack([observations[i]["map"] for i in replan])

@@ -24,6 +24,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from hidecli.agent import needs_new_subgoal
 from hidecli.errors import HideError
 
 
@@ -75,9 +76,7 @@ class HierarchicalPolicy:
         pos = [np.asarray(o["achieved_goal"], dtype=np.float64) for o in obs]
         need = []
         for j, k in enumerate(slots):
-            t = self._target[k]
-            if t is None or self._age[k] >= self.horizon or \
-                    float(np.max(np.abs(pos[j] - t))) < envs[j].subgoal_threshold:
+            if needs_new_subgoal(self._target[k], self._age[k], pos[j], envs[j].subgoal_threshold, self.horizon):
                 need.append(j)
         if need:
             pos_m = np.stack([envs[j].proj(pos[j]) for j in need])
