@@ -3,7 +3,9 @@
 One update = TD loss (online propagation with gradient, target propagation, windows at s and s',
 greedy a') + backward + Adam step + soft target update, at batch 1024 on 24 x 24 maps, K = 35
 (exactly 35 steps: ``converge=False``). Two batches: every transition with its own (map, goal) pair,
-and 200 distinct pairs. The fast path de-duplicates pairs and uses the custom propagation Function; the
+and 200 distinct pairs. Batches carry ``pair`` ids, as the training loop's do (the replay buffer numbers
+the distinct pairs); one more line times the 200-pair batch without them, when the learner hashes the
+maps to find the pairs. The fast path de-duplicates pairs and uses the custom propagation Function; the
 reference propagates every transition with plain autograd (``F.max_pool2d`` + ``torch.where``). Both
 share the p-network, the window network and the loss code, and produce the same gradients
 (``tests/test_planning_grad.py``).
@@ -43,7 +45,8 @@ def random_batch(rng: np.random.Generator, B: int, pairs: int, size: int = 24) -
     nxt = np.clip(agent + rng.normal(size=(B, 2)), 0, size - 1e-3)
     return {"maps": np.stack([occ[which], goal[which]], 1), "agent": agent.astype(np.float32),
             "action": action.astype(np.float32), "reward": -np.ones(B, np.float32),
-            "next_agent": nxt.astype(np.float32), "done": (rng.random(B) < 0.1).astype(np.float32)}
+            "next_agent": nxt.astype(np.float32), "done": (rng.random(B) < 0.1).astype(np.float32),
+            "pair": which.astype(np.int64)}
 
 
 def measure(batch: dict, rounds: int, window: str) -> dict:
@@ -62,7 +65,8 @@ def measure(batch: dict, rounds: int, window: str) -> dict:
         ref_t.append(t2 - t1)
     return {"fast_ms": 1e3 * statistics.median(fast_t), "ref_ms": 1e3 * statistics.median(ref_t),
             "ratio": statistics.median(r / f for f, r in zip(fast_t, ref_t)),
-            "ratio_of_medians": statistics.median(ref_t) / statistics.median(fast_t)}
+            "ratio_of_medians": statistics.median(ref_t) / statistics.median(fast_t),
+            "ratio_of_best": min(ref_t) / min(fast_t)}
 
 
 def main() -> None:
@@ -75,13 +79,18 @@ def main() -> None:
     rng = np.random.default_rng(0)
     print(f"planner update, batch {args.batch}, 24x24, K=35, torch {torch.__version__}, "
           f"{args.threads} thread(s), {args.rounds} rounds (medians)")
-    batches = {pairs: random_batch(rng, args.batch, pairs) for pairs in (args.batch, 200)}
+    batches = {f"{pairs:5d} distinct pairs": random_batch(rng, args.batch, pairs) for pairs in (args.batch, 200)}
+    hashed = {k: v for k, v in batches["  200 distinct pairs"].items() if k != "pair"}
     for window, label in (("learned", "learned window (HiDe)"), ("5", "fixed 5x5 window (no window CNN)")):
         print(f" {label}:")
-        for pairs, batch in batches.items():
+        runs = dict(batches)
+        if window == "learned":
+            runs["  200 pairs, no ids (hashed)"] = hashed
+        for name, batch in runs.items():
             r = measure(batch, args.rounds, window)
-            print(f"  {pairs:5d} distinct pairs: fast {r['fast_ms']:7.1f} ms   reference {r['ref_ms']:7.1f} ms"
-                  f"   speed-up {r['ratio']:5.1f}x (ratio of medians {r['ratio_of_medians']:.1f}x)")
+            print(f"  {name}: fast {r['fast_ms']:7.1f} ms   reference {r['ref_ms']:7.1f} ms"
+                  f"   speed-up {r['ratio']:5.1f}x (ratio of medians {r['ratio_of_medians']:.1f}x,"
+                  f" of best rounds {r['ratio_of_best']:.1f}x)")
 
 
 if __name__ == "__main__":

@@ -127,3 +127,29 @@ def test_3d_planner_on_12_cubed_and_its_update():
                            "reward": -np.ones(B), "next_agent": agent, "done": np.zeros(B)})
     assert math.isfinite(info["loss"])
     assert planner.window_net.conv1.weight.grad is not None
+
+
+@pytest.mark.parametrize("ndim", [2, 3])
+def test_dense_last_convolution_equals_the_convolution(ndim):
+    """The window network's last 3^ndim convolution on its 2^ndim image runs as one matrix product
+    (window._global_max_dense_conv); values and gradients must be the convolution's."""
+    from hidecli.planning.window import WindowNet, _global_max_dense_conv
+
+    torch.manual_seed(ndim)
+    net = WindowNet(ndim=ndim, crop=5)
+    h = torch.randn(37, 32, *([2] * ndim), requires_grad=True)
+    params = [h, net.conv3.weight, net.conv3.bias]
+    ref = net.conv3(h).flatten(2).amax(dim=2)
+    fast = _global_max_dense_conv(net.conv3, h)
+    assert torch.allclose(fast, ref, atol=1e-5)
+    up = torch.randn_like(ref)
+    g_ref = torch.autograd.grad((ref * up).sum(), params)
+    g_fast = torch.autograd.grad((fast * up).sum(), params)
+    for a, b in zip(g_ref, g_fast):
+        assert torch.allclose(a, b, rtol=1e-4, atol=1e-5)
+    # a wrong tap layout (e.g. the kernel flipped) gives other values: the comparison can fail
+    flipped = torch.nn.Conv2d(32, 32, 3, padding=1) if ndim == 2 else torch.nn.Conv3d(32, 32, 3, padding=1)
+    with torch.no_grad():
+        flipped.weight.copy_(net.conv3.weight.flip(*range(2, 2 + ndim)))
+        flipped.bias.copy_(net.conv3.bias)
+    assert not torch.allclose(_global_max_dense_conv(flipped, h), ref, atol=1e-3)

@@ -62,9 +62,12 @@ class WindowNet(nn.Module):
         """``x`` (B, 2, *C) -> ``sigma`` (B, ndim), ``corr`` (B, n_rho) in (-0.99, 0.99)."""
         pool = F.max_pool2d if self.ndim == 2 else F.max_pool3d
         x = x.contiguous(memory_format=torch.channels_last if self.ndim == 2 else torch.channels_last_3d)
-        h = F.relu(pool(self.conv1(x), 2, ceil_mode=True))
-        h = F.relu(pool(self.conv2(h), 2, ceil_mode=True))
-        h = self.conv3(h).flatten(2).amax(dim=2)
+        h = pool(self.conv1(x), 2, ceil_mode=True).relu_()
+        h = pool(self.conv2(h), 2, ceil_mode=True).relu_()
+        if h[0, 0].numel() <= DENSE_CELLS:  # the default 5-cell crop: a 2 x 2 (x 2) image here
+            h = _global_max_dense_conv(self.conv3, h)
+        else:
+            h = self.conv3(h).flatten(2).amax(dim=2)
         h = F.relu(self.fc2(F.relu(self.fc1(h))))
         out = self.head(h)
         # Bounded, smooth: sigma in (0.01, sigma_max + 0.01), about 0.7 at initialisation. Unbounded
@@ -73,6 +76,49 @@ class WindowNet(nn.Module):
         sigma = self.sigma_max * torch.sigmoid(out[:, : self.ndim] + _sigma_init_logit(self.sigma_max)) + 0.01
         corr = torch.tanh(out[:, self.ndim:]).clamp(-RHO_MAX, RHO_MAX)
         return sigma, corr
+
+
+DENSE_CELLS = 8
+"""Images of at most this many cells (2 x 2, 2 x 2 x 2) go through :func:`_global_max_dense_conv`."""
+
+
+def _tap_index(size: tuple[int, ...]) -> torch.Tensor:
+    """(cells, cells) long: the kernel tap linking input cell ``i`` to output cell ``o`` of a 3^ndim,
+    padding-1 convolution on an image of ``size``, or ``3**ndim`` where they are not linked (row-major)."""
+    ndim = len(size)
+    cells = torch.stack(torch.meshgrid(*[torch.arange(s) for s in size], indexing="ij"), -1).reshape(-1, ndim)
+    d = cells.unsqueeze(1) - cells.unsqueeze(0) + 1   # input minus output cell, + 1: (in, out, ndim)
+    tap = torch.zeros(d.shape[:2], dtype=torch.long)
+    for ax in range(ndim):
+        tap = tap * 3 + d[..., ax].clamp(0, 2)
+    linked = ((d >= 0) & (d <= 2)).all(-1)
+    return torch.where(linked, tap, torch.full_like(tap, 3 ** ndim))
+
+
+_TAPS: dict[tuple[int, ...], torch.Tensor] = {}
+
+
+def _global_max_dense_conv(conv: nn.Module, h: torch.Tensor) -> torch.Tensor:
+    """``conv(h).flatten(2).amax(2)`` for a tiny image (B, C_in, *size) as one matrix product.
+
+    On a 2 x 2 image a padded 3 x 3 kernel touches each output through 4 of its 9 taps, but
+    convolution routines still run all 9; the same linear map as a (cells * C_in, cells * C_out)
+    matrix built from the kernel costs less than half, forward and backward. Same values and
+    gradients to float rounding (``tests/test_planning_window.py``).
+    """
+    B, c_in = h.shape[:2]
+    size = tuple(h.shape[2:])
+    if size not in _TAPS:
+        _TAPS[size] = _tap_index(size)
+    tap = _TAPS[size]
+    cells = tap.shape[0]
+    c_out = conv.out_channels
+    k = conv.weight.reshape(c_out, c_in, -1)
+    k = torch.cat([k, k.new_zeros(c_out, c_in, 1)], 2).permute(2, 1, 0)        # (taps + 1, C_in, C_out)
+    m = k[tap].permute(0, 2, 1, 3).reshape(cells * c_in, cells * c_out)      # rows (cell, C_in)
+    x = h.movedim(1, -1).reshape(B, cells * c_in)                             # channels-last rows
+    out = torch.addmm(conv.bias.repeat(cells), x, m)                          # columns (cell, C_out)
+    return out.view(B, cells, c_out).amax(dim=1)
 
 
 def _sigma_init_logit(sigma_max: float, sigma0: float = 0.7) -> float:
@@ -111,7 +157,7 @@ def window_input(w_pairs: torch.Tensor, inverse: torch.Tensor, agent_cell: torch
         onehot.scatter_(1, _flat(agent_cell, shape).unsqueeze(1), 1.0)
         onehot = onehot.view_as(w_c)
     feat = torch.nan_to_num(torch.tanh(w_c - wa), nan=-1.0)  # nan: -inf - (-inf)
-    return torch.stack([feat, onehot], dim=1)
+    return torch.stack([feat, onehot], dim=-1).movedim(-1, 1)  # channels-last memory: the CNN's layout
 
 
 def _flat(cell: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
@@ -271,10 +317,13 @@ def make_box(agent_cell: torch.Tensor, shape: tuple[int, ...], radius: int) -> B
         view = [1] * ndim
         view[ax] = L
         coords.append(origin[:, ax].view(B, *([1] * ndim)) + torch.arange(L).view(1, *view))
-    flat = coords[0]
+    # flat index = flat index of the origin + the block's own (fixed) row-major offsets in the map
+    base = origin[:, 0]
+    offsets = torch.arange(size[0])
     for ax in range(1, ndim):
-        flat = flat * shape[ax] + coords[ax]
-    return Box(origin, size, tuple(coords), flat.reshape(B, -1))
+        base = base * shape[ax] + origin[:, ax]
+        offsets = (offsets.unsqueeze(1) * shape[ax] + torch.arange(size[ax])).reshape(-1)
+    return Box(origin, size, tuple(coords), base.unsqueeze(1) + offsets)
 
 
 def window_radius(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tensor,
