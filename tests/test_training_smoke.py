@@ -179,3 +179,30 @@ def test_agent_reproduces_the_training_loops_test_episodes(tmp_path):
         theirs = agent.run_episode(env)
         assert ours.steps == theirs["steps"] and ours.attempts == theirs["subgoals"]
         assert bool(ours.success) == theirs["success"]
+
+
+def test_tensorboard_events_follow_progress_through_a_resume(tmp_path):
+    """With tensorboard installed, tb/ holds every progress column as a scalar; a resume from an
+    earlier checkpoint hides the interrupted run's later events, as it drops their progress rows."""
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    out = tmp_path / "run"
+    cfg = _hide_cfg(steps=10**9, max_episodes=5)
+    r1 = train_run(cfg, out, stop_after=3)
+    assert not r1.finished and r1.counters.episodes == 3
+    # as if the run had been killed after episode 3's events but before its checkpoint
+    assert (out / "checkpoints" / "ep0000002").is_dir()
+    (out / "checkpoints" / "latest.json").write_text(json.dumps({"name": "ep0000002"}))
+    res = resume(out)
+    assert res.finished and res.counters.episodes == 5
+    rows = Run.open(out).read_progress()
+    assert [int(r["episode"]) for r in rows] == [1, 2, 3, 4, 5]
+    acc = EventAccumulator(str(out / "tb"))
+    acc.Reload()
+    assert {"train_success", "episode_steps", "eval_success"} <= set(acc.Tags()["scalars"])
+    events = acc.Scalars("episode_steps")
+    assert [e.step for e in events] == [int(r["steps"]) for r in rows]  # no duplicate after the resume
+    assert [e.value for e in events] == [float(r["episode_steps"]) for r in rows]
+    evals = acc.Scalars("eval_success")
+    assert [e.step for e in evals] == [int(r["steps"]) for r in rows if r.get("eval_success")]

@@ -491,6 +491,7 @@ def _train(cfg, run, resume, on_progress, stop_after, env_factory, planner_facto
             tensors, meta, replay = ck
             restored = load_levels_state(lv, tensors, meta, replay)
             run.truncate_progress(lv.counters.episodes)
+            run.resume_events_after(lv.counters.steps)
             run.log(f"resumed from {run.last_checkpoint_name()} at episode {lv.counters.episodes}, "
                     f"step {lv.counters.steps}; replay buffers "
                     + ("restored from the checkpoint" if restored else "not saved: refilled from scratch"))
@@ -551,6 +552,7 @@ def _train(cfg, run, resume, on_progress, stop_after, env_factory, planner_facto
         stop.uninstall()
     c.wall_s = wall()
     run.save_checkpoint(lv)
+    run.close()
     finished = not stop
     if finished:
         run.save_final(lv)

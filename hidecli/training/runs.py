@@ -87,6 +87,7 @@ class Run:
         self._header: list[str] | None = None
         self._tb = None
         self._tb_tried = False
+        self._tb_purge_step: int | None = None
 
     # ------------------------------------------------------------------ creating / opening
     @classmethod
@@ -186,20 +187,37 @@ class Run:
         atomic_write_text(self._progress_path(), buf.getvalue())
         self._header = header
 
+    def resume_events_after(self, steps: int) -> None:
+        """A resumed run continues after ``steps``: TensorBoard hides the events the interrupted run
+        wrote later than that (its ``purge_step``), as :meth:`truncate_progress` drops those rows."""
+        self._tb_purge_step = int(steps) + 1
+
     def _tensorboard(self, row: dict[str, Any]) -> None:
+        """Every numeric column of a progress row as a scalar at its step, under ``tb/``."""
         if not self._tb_tried:
             self._tb_tried = True
             try:
                 from torch.utils.tensorboard import SummaryWriter
-
-                self._tb = SummaryWriter(str(self.path / "tb"))
-            except Exception:  # tensorboard is optional
+            except ImportError:  # tensorboard is optional
                 self._tb = None
+            else:
+                self._tb = SummaryWriter(str(self.path / "tb"), purge_step=self._tb_purge_step)
         if self._tb is not None:
             step = int(row.get("steps", 0))
             for k, v in row.items():
-                if isinstance(v, (int, float)) and k not in ("steps",):
+                if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "steps":
                     self._tb.add_scalar(k, v, step)
+
+    def flush_events(self) -> None:
+        if self._tb is not None:
+            self._tb.flush()
+
+    def close(self) -> None:
+        """Flush and close the TensorBoard writer (the run folder itself needs no closing)."""
+        if self._tb is not None:
+            self._tb.close()
+            self._tb = None
+            self._tb_tried = False
 
     # ------------------------------------------------------------------ checkpoints
     def _ckpt_dir(self) -> Path:
@@ -217,6 +235,7 @@ class Run:
     def save_checkpoint(self, lv) -> Path:
         from hidecli.training.hierarchy import levels_state
 
+        self.flush_events()  # events up to the checkpoint survive a kill, as progress.csv does
         tensors, meta, replay = levels_state(lv, with_replay=lv.cfg.save_replay)
         meta.update(mode=lv.cfg.mode, config=lv.cfg.to_dict(), saved=time.strftime("%Y-%m-%dT%H:%M:%S"))
         name = f"ep{lv.counters.episodes:07d}"
