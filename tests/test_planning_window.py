@@ -9,8 +9,8 @@ import torch
 
 from hidecli.planning import Planner, PlannerConfig, PlannerLearner
 from hidecli.planning.planner import agent_cells
-from hidecli.planning.window import (cell_centres, correlations, covariance, log_density, make_box,
-                                     straight_through_mask, window_radius, window_scores)
+from hidecli.planning.window import (cell_centres, correlations, covariance, log_density, log_mean_density,
+                                     make_box, score_at, straight_through_mask, window_radius, window_scores)
 from test_planning_helpers import maps_of, random_grid  # noqa: F401
 
 
@@ -43,6 +43,17 @@ def test_mask_keeps_cells_at_or_above_mean_density_and_box_is_exact():
     local = window_scores(agent, shape, sigma, corr, box) >= 0
     assert torch.equal(box.scatter(local, shape).reshape(B, -1), expected)
     assert expected.any(dim=1).all()
+    # the window's cells listed on the tight block, with the threshold summed on the wide one
+    tight = make_box(agent_cells(agent, shape), shape, window_radius(agent, shape, sigma, corr, cells_only=True))
+    assert tight.cells < box.cells
+    log_mean = log_mean_density(agent, shape, sigma, corr, box)
+    cells = window_scores(agent, shape, sigma, corr, tight, log_mean) >= 0
+    assert torch.equal(tight.scatter(cells, shape).reshape(B, -1), expected)
+    # the score at any one cell, as the TD loss reads it, is the whole map's
+    whole = window_scores(agent, shape, sigma, corr)
+    cell = torch.randint(0, 24, (B, 2))
+    at = score_at(agent, cell, sigma, corr, log_mean)
+    assert torch.allclose(at, whole[torch.arange(B), cell[:, 0] * 24 + cell[:, 1]], atol=1e-4)
 
 
 def test_straight_through_is_hard_forward_soft_backward():

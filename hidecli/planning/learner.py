@@ -130,7 +130,7 @@ class PlannerLearner:
             w, inverse = online.log_values(maps, fast=False)
             w_a = w.reshape(w.shape[0], -1)[inverse, a_flat]
         w_det = w.detach()
-        win = online.window(w_det, inverse, agent, local=fast)
+        win = online.window(w_det, inverse, agent, local=fast, cells=False)  # only m_a is needed
         with torch.no_grad():
             y = reward.clone()
             if live.numel():

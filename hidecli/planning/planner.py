@@ -44,8 +44,9 @@ import torch.nn as nn
 
 from hidecli.errors import HideError
 from hidecli.planning import mvprop
-from hidecli.planning.window import (Box, WindowNet, correlations, distances2, make_box, square_mask,
-                                     straight_through_mask, window_input, window_radius, window_scores)
+from hidecli.planning.window import (Box, WindowNet, correlations, distances2, log_mean_density, make_box,
+                                     score_at, square_mask, straight_through_mask, window_input,
+                                     window_radius, window_scores)
 
 WINDOWS = ("learned", "3", "5", "9")
 
@@ -119,6 +120,8 @@ class Window(NamedTuple):
     scores: torch.Tensor | None   # (B, box cells) log density - log mean density (learned window)
     sigma: torch.Tensor | None    # (B, ndim)
     corr: torch.Tensor | None     # (B, n_rho) network outputs (see window.cholesky_factor)
+    agent: torch.Tensor | None = None     # (B, ndim) the window centres (learned window)
+    log_mean: torch.Tensor | None = None  # (B, 1) window.log_mean_density (learned window)
 
 
 def unflatten(idx: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
@@ -238,10 +241,15 @@ class Planner(nn.Module):
         return self.window_net(x)
 
     def window(self, w_pairs: torch.Tensor, inverse: torch.Tensor, agent: torch.Tensor,
-               local: bool = True) -> Window:
+               local: bool = True, cells: bool = True) -> Window:
         """The window of each sample at ``agent`` (B, ndim), on a block of cells around the agent
         that holds every cell that can be in it (see :func:`window_radius`); ``local=False``
-        computes it on the whole map (the plain reference)."""
+        computes it on the whole map (the plain reference).
+
+        A learned window's threshold (the mean density) is summed on a wider block than the one
+        its cells are listed on. ``cells=False`` skips listing them (``box``, ``mask`` and ``scores``
+        are ``None``) when only :meth:`mask_at` is needed, as in the TD loss.
+        """
         shape = tuple(w_pairs.shape[1:])
         agent = agent.float()
         cell = agent_cells(agent, shape)
@@ -251,18 +259,22 @@ class Planner(nn.Module):
             box = make_box(cell, shape, size // 2 if local else whole)
             return Window(box, square_mask(cell, box, size), None, None, None)
         sigma, corr = self.window_params(w_pairs, inverse, agent)
-        box = make_box(cell, shape, window_radius(agent, shape, sigma, corr) if local else whole)
-        scores = window_scores(agent, shape, sigma, corr, box)
-        return Window(box, scores >= 0, scores, sigma, corr)
+        wide = make_box(cell, shape, window_radius(agent, shape, sigma, corr) if local else whole)
+        log_mean = log_mean_density(agent, shape, sigma, corr, wide)
+        if not cells:
+            return Window(None, None, None, sigma, corr, agent, log_mean)
+        box = make_box(cell, shape, window_radius(agent, shape, sigma, corr, cells_only=True)) if local else wide
+        scores = window_scores(agent, shape, sigma, corr, box, log_mean)
+        return Window(box, scores >= 0, scores, sigma, corr, agent, log_mean)
 
     def mask_at(self, win: Window, cell: torch.Tensor) -> torch.Tensor:
         """The window at global cells (B, ndim): (B,) float; straight-through (hard value, soft
-        gradient) for a learned window. Cells outside the block are outside the window (gradient 0)."""
-        idx, inside = win.box.local(cell)
-        if win.scores is None:
+        gradient of the exact score at the cell) for a learned window."""
+        if win.sigma is None:
+            idx, inside = win.box.local(cell)
             return (win.mask.gather(1, idx.unsqueeze(1)).squeeze(1) & inside).float()
-        s = win.scores.gather(1, idx.unsqueeze(1)).squeeze(1)
-        return straight_through_mask(s, self.config.mask_temperature) * inside.float()
+        s = score_at(win.agent, cell, win.sigma, win.corr, win.log_mean)
+        return straight_through_mask(s, self.config.mask_temperature)
 
     @staticmethod
     def select(w_pairs: torch.Tensor, free_pairs: torch.Tensor, inverse: torch.Tensor, win: Window,

@@ -327,18 +327,22 @@ def make_box(agent_cell: torch.Tensor, shape: tuple[int, ...], radius: int) -> B
 
 
 def window_radius(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tensor,
-                  corr: torch.Tensor) -> int:
-    """A radius (cells, for the whole batch) outside which no cell can matter to the window.
+                  corr: torch.Tensor, cells_only: bool = False) -> int:
+    """A radius (cells, for the whole batch) for the blocks (:func:`make_box`) the window needs.
 
-    Cells whose ``-quad/2`` is more than ``cut = log(M) + 18`` below that of the agent's own cell lie
-    below the mean density and change the mean by less than float32 resolution, so they are left out.
-    They satisfy ``|d|^2 > lambda_max * (quad_own + 2 cut)``.
+    Normaliser (default): cells whose ``-quad/2`` is more than ``cut = log(M) + 18`` below that of the
+    agent's own cell lie below the mean density and change the mean by less than float32 resolution,
+    so they are left out of it. They satisfy ``|d|^2 > lambda_max * (quad_own + 2 cut)``.
+
+    ``cells_only``: a block that holds every window cell, much smaller. A window cell has
+    ``lq >= lse - log M >= lq_own - log M`` (``lq = -quad/2``; the sum
+    ``lse`` includes the own cell), so ``|d|^2 <= lambda_max * (quad_own + 2 log M)``.
     """
     with torch.no_grad():
         M = 1
         for s in shape:
             M *= s
-        cut = math.log(M) + 18.0
+        cut = math.log(M) + (0.0 if cells_only else 18.0)
         C = cholesky_factor(sigma, corr)
         cov = C @ C.transpose(1, 2)
         if cov.shape[1] == 2:  # exact largest eigenvalue
@@ -352,27 +356,54 @@ def window_radius(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tens
         return int(math.ceil(float(r))) + 1
 
 
-def window_scores(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tensor,
-                  corr: torch.Tensor, box: Box | None = None) -> torch.Tensor:
-    """``log pdf - log mean pdf`` at cell centres, (B, M) or (B, box cells); the window is ``>= 0``.
+def _numel(shape: tuple[int, ...]) -> int:
+    M = 1
+    for s in shape:
+        M *= s
+    return M
 
-    The normalising constant cancels, so only the quadratic form is needed, built by broadcasting
-    per-axis offsets. The mean is over the map's M cells; with a ``box`` (:func:`window_radius`) the
-    cells outside it are left out of the sum, which changes it by less than float32 resolution.
-    """
-    B, ndim = sigma.shape
+
+def _lq_on(agent: torch.Tensor, shape: tuple[int, ...], C: torch.Tensor, box: Box | None) -> torch.Tensor:
+    """``-quad/2`` at the cell centres of the map or of ``box``: (B, cells)."""
+    B, ndim = agent.shape
     if box is None:
         d = _axis_offsets(agent, shape)
     else:
         d = [(c.float() + 0.5) - agent[:, ax].view(B, *([1] * ndim)) for ax, c in enumerate(box.coords)]
-    lq = _neg_half_quad(d, cholesky_factor(sigma, corr)).reshape(B, -1)
+    return _neg_half_quad(d, C).reshape(B, -1)
+
+
+def log_mean_density(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tensor,
+                     corr: torch.Tensor, box: Box | None = None) -> torch.Tensor:
+    """``log`` of the mean over the map's M cells of ``exp(-quad/2)`` (B, 1): the window's threshold.
+
+    With a ``box`` (:func:`window_radius`) the cells outside it are left out of the sum, which changes
+    it by less than float32 resolution."""
+    lq = _lq_on(agent, shape, cholesky_factor(sigma, corr), box)
     top = lq.detach().amax(dim=1, keepdim=True)
     # clamped: exp underflowing into denormals is ~50x slower on CPU (it changes the sum by < 1e-30)
     lse = top + torch.log(torch.exp((lq - top).clamp(min=-80.0)).sum(dim=1, keepdim=True))
-    M = 1
-    for s in shape:
-        M *= s
-    return lq - (lse - math.log(M))
+    return lse - math.log(_numel(shape))
+
+
+def window_scores(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tensor,
+                  corr: torch.Tensor, box: Box | None = None,
+                  log_mean: torch.Tensor | None = None) -> torch.Tensor:
+    """``log pdf - log mean pdf`` at cell centres, (B, M) or (B, box cells); the window is ``>= 0``.
+
+    The normalising constant cancels, so only the quadratic form is needed, built by broadcasting
+    per-axis offsets. ``log_mean``: :func:`log_mean_density` (computed on ``box`` when not given).
+    """
+    if log_mean is None:
+        log_mean = log_mean_density(agent, shape, sigma, corr, box)
+    return _lq_on(agent, shape, cholesky_factor(sigma, corr), box) - log_mean
+
+
+def score_at(agent: torch.Tensor, cell: torch.Tensor, sigma: torch.Tensor, corr: torch.Tensor,
+             log_mean: torch.Tensor) -> torch.Tensor:
+    """:func:`window_scores` at one cell per sample, ``cell`` (B, ndim) long: (B,)."""
+    d = [(cell[:, ax].float() + 0.5) - agent[:, ax] for ax in range(agent.shape[1])]
+    return _neg_half_quad(d, cholesky_factor(sigma, corr)) - log_mean.view(-1)
 
 
 def straight_through_mask(scores: torch.Tensor, temperature: float = 1.0) -> torch.Tensor:
