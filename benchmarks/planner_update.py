@@ -5,7 +5,9 @@ greedy a') + backward + Adam step + soft target update, at batch 1024 on 24 x 24
 (exactly 35 steps: ``converge=False``). Two batches: every transition with its own (map, goal) pair,
 and 200 distinct pairs. Batches carry ``pair`` ids, as the training loop's do (the replay buffer numbers
 the distinct pairs); one more line times the 200-pair batch without them, when the learner hashes the
-maps to find the pairs. The fast path de-duplicates pairs and uses the custom propagation Function; the
+maps to find the pairs. A third batch is drawn from a real training replay (20 episodes of HiDe on the
+ball, complex-training): positions repeat there, which the window network exploits (it runs once per
+distinct (pair, agent cell)); random positions, as in the synthetic batches, are its worst case. The fast path de-duplicates pairs and uses the custom propagation Function; the
 reference propagates every transition with plain autograd (``F.max_pool2d`` + ``torch.where``). Both
 share the p-network, the window network and the loss code, and produce the same gradients
 (``tests/test_planning_grad.py``).
@@ -49,6 +51,36 @@ def random_batch(rng: np.random.Generator, B: int, pairs: int, size: int = 24) -
             "pair": which.astype(np.int64)}
 
 
+def training_batch(B: int, episodes: int) -> dict:
+    """A planner batch as training draws it: `episodes` episodes of `hide train hide --agent ball
+    --layout complex-training --seed 0` (learning as it goes), then one sample of its planner replay."""
+    from hidecli.seeding import seed_everything
+    from hidecli.training.config import HiDeTrainConfig
+    from hidecli.training.hierarchy import build_levels, learn, run_episode
+    from hidecli.training.planner_level import learner_batch
+
+    cfg = HiDeTrainConfig(agent="ball", layout="complex-training", seed=0, eval_every=0)
+    lv = build_levels(cfg, seed_everything(cfg.seed))
+    for _ in range(episodes):
+        run_episode(lv, lv.env, train=True)
+        learn(lv)
+    return learner_batch(lv.planner_replay.sample(B, lv.rng))
+
+
+def describe(batch: dict) -> str:
+    """Distinct (map, goal) pairs and distinct (pair, agent cell) keys at s and s' (live) in a batch."""
+    pair = np.asarray(batch["pair"])
+    W = batch["maps"].shape[-1]
+    def keys(pos):
+        c = np.floor(pos).astype(np.int64)
+        return pair * 10**6 + c[:, 0] * W + c[:, 1]
+    live = np.asarray(batch["done"]) < 0.5
+    k_s = keys(np.asarray(batch["agent"]))
+    k_all = np.concatenate([k_s, keys(np.asarray(batch["next_agent"]))[live]])
+    return (f"{len(np.unique(pair))} pairs; window network rows: {len(np.unique(k_s))} distinct (pair, cell) "
+            f"of {len(k_s)} at s, {len(np.unique(k_all))} of {len(k_all)} with s'")
+
+
 def measure(batch: dict, rounds: int, window: str) -> dict:
     torch.manual_seed(0)
     learner = PlannerLearner(Planner(PlannerConfig(K=35, converge=False, window=window)))
@@ -74,6 +106,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--batch", type=int, default=1024)
+    ap.add_argument("--training-episodes", type=int, default=20,
+                    help="episodes of ball training behind the training batch (0: leave that batch out)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     rng = np.random.default_rng(0)
@@ -81,6 +115,10 @@ def main() -> None:
           f"{args.threads} thread(s), {args.rounds} rounds (medians)")
     batches = {f"{pairs:5d} distinct pairs": random_batch(rng, args.batch, pairs) for pairs in (args.batch, 200)}
     hashed = {k: v for k, v in batches["  200 distinct pairs"].items() if k != "pair"}
+    if args.training_episodes:
+        batches["training batch (ball)"] = training_batch(args.batch, args.training_episodes)
+    for name, batch in batches.items():
+        print(f" batch {name.strip()}: {describe(batch)}")
     for window, label in (("learned", "learned window (HiDe)"), ("5", "fixed 5x5 window (no window CNN)")):
         print(f" {label}:")
         runs = dict(batches)

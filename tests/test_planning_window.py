@@ -164,3 +164,37 @@ def test_dense_last_convolution_equals_the_convolution(ndim):
         flipped.weight.copy_(net.conv3.weight.flip(*range(2, 2 + ndim)))
         flipped.bias.copy_(net.conv3.bias)
     assert not torch.allclose(_global_max_dense_conv(flipped, h), ref, atol=1e-3)
+
+
+def test_window_network_runs_once_per_pair_and_cell_with_the_same_outputs_and_gradients():
+    from hidecli.planning.window import window_input
+
+    torch.manual_seed(3)
+    planner = Planner(PlannerConfig(window="learned"))
+    N, B, shape = 4, 200, (9, 9)
+    w = -torch.rand(N, *shape) * 5
+    inverse = torch.randint(0, N, (B,))
+    agent = torch.randint(0, 9, (B, 2)).float() + torch.rand(B, 2)   # many repeated (pair, cell)
+    calls = []
+    hook = planner.window_net.register_forward_hook(lambda m, i, o: calls.append(i[0].shape[0]))
+    p = planner.window_params(w, inverse, agent)
+    distinct = len(set(zip(inverse.tolist(), [tuple(c) for c in agent.floor().long().tolist()])))
+    assert calls == [distinct] and distinct < B
+    s_ref, c_ref = planner.window_net(window_input(w, inverse, agent_cells(agent, shape), 5))
+    assert torch.allclose(p.sigma, s_ref, atol=1e-6) and torch.allclose(p.corr, c_ref, atol=1e-6)
+    up_s, up_c = torch.randn_like(s_ref), torch.randn_like(c_ref)
+    params = list(planner.window_net.parameters())
+    g = torch.autograd.grad((p.sigma * up_s).sum() + (p.corr * up_c).sum(), params)
+    g_ref = torch.autograd.grad((s_ref * up_s).sum() + (c_ref * up_c).sum(), params)
+    for a, b in zip(g, g_ref):
+        assert torch.allclose(a, b, rtol=1e-4, atol=1e-6)
+    # reuse for other positions on the same values: only the new (pair, cell) keys are computed
+    agent2 = torch.cat([agent[:100], torch.randint(0, 9, (50, 2)).float() + 0.5])
+    inverse2 = inverse[:150]
+    calls.clear()
+    with torch.no_grad():
+        p2 = planner.window_params(w, inverse2, agent2, reuse=p)
+        fresh = planner.window_params(w, inverse2, agent2)
+    assert calls[0] < calls[1]
+    assert torch.allclose(p2.sigma, fresh.sigma, atol=1e-6) and torch.allclose(p2.corr, fresh.corr, atol=1e-6)
+    hook.remove()

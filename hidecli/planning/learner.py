@@ -136,7 +136,7 @@ class PlannerLearner:
             if live.numel():
                 inv_live, nxt_live = inverse[live], next_agent[live]
                 # a' = the online planner's greedy cell at s'
-                win_next = online.window(w_det, inv_live, nxt_live, local=fast)
+                win_next = online.window(w_det, inv_live, nxt_live, local=fast, reuse=win)
                 a_next = _flat(online.select(w_det, free, inv_live, win_next, nxt_live), shape)
                 # a' lies inside the online window by construction, so its masked value is its value
                 v_next = w_t.reshape(w_t.shape[0], -1)[inv_t[live], a_next]

@@ -44,7 +44,7 @@ import torch.nn as nn
 
 from hidecli.errors import HideError
 from hidecli.planning import mvprop
-from hidecli.planning.window import (Box, WindowNet, correlations, distances2, log_mean_density, make_box,
+from hidecli.planning.window import (Box, _flat, WindowNet, correlations, distances2, log_mean_density, make_box,
                                      score_at, square_mask, straight_through_mask, window_input,
                                      window_radius, window_scores)
 
@@ -112,6 +112,16 @@ class Plan(NamedTuple):
     rho: torch.Tensor | None    # (B, n_rho) window correlations (learned window only)
 
 
+class WindowParams(NamedTuple):
+    """What :meth:`Planner.window_params` computes: per sample, and per distinct (pair, cell) key."""
+
+    sigma: torch.Tensor     # (B, ndim)
+    corr: torch.Tensor      # (B, n_rho)
+    keys: torch.Tensor      # (U,) sorted pair * cells + flat cell
+    sigma_u: torch.Tensor   # (U, ndim)
+    corr_u: torch.Tensor    # (U, n_rho)
+
+
 class Window(NamedTuple):
     """A batch of windows on a block of cells around each agent (:class:`~hidecli.planning.window.Box`)."""
 
@@ -122,6 +132,7 @@ class Window(NamedTuple):
     corr: torch.Tensor | None     # (B, n_rho) network outputs (see window.cholesky_factor)
     agent: torch.Tensor | None = None     # (B, ndim) the window centres (learned window)
     log_mean: torch.Tensor | None = None  # (B, 1) window.log_mean_density (learned window)
+    params: WindowParams | None = None    # the network's outputs (learned window), for reuse
 
 
 def unflatten(idx: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
@@ -234,21 +245,49 @@ class Planner(nn.Module):
         logp = self.prop(occ[reps])
         return mvprop.propagate_values(logp, goal[reps], self.config.K, self.config.converge)
 
-    def window_params(self, w_pairs: torch.Tensor, inverse: torch.Tensor, agent: torch.Tensor):
-        """Learned window: ``sigma`` (B, ndim) and correlation outputs (B, n_rho) at these positions."""
+    def window_params(self, w_pairs: torch.Tensor, inverse: torch.Tensor, agent: torch.Tensor,
+                      reuse: "WindowParams | None" = None) -> "WindowParams":
+        """Learned window: ``sigma`` (B, ndim) and correlation outputs (B, n_rho) at these positions.
+
+        The network's input depends only on the pair and the agent's *cell*, so it runs once per
+        distinct (pair, cell): training batches repeat them a lot (a HiDe batch of 1024 ball
+        transitions and their ~600 next states held ~200-400 distinct ones). ``reuse``: an earlier
+        result on the same ``w_pairs`` (e.g. the TD loss's at s, for s'), whose rows are taken as
+        they are (detached) instead of being computed again.
+        """
         shape = tuple(w_pairs.shape[1:])
-        x = window_input(w_pairs, inverse, agent_cells(agent, shape), self.config.window_crop)
-        return self.window_net(x)
+        cell = agent_cells(agent, shape)
+        keys, rows = torch.unique(inverse * w_pairs[0].numel() + _flat(cell, shape), return_inverse=True)
+        first = _first_index(rows, rows.numel())
+        ndim, n_rho = self.config.ndim, self.config.ndim * (self.config.ndim - 1) // 2
+        sigma = agent.new_empty((keys.numel(), ndim))
+        corr = agent.new_empty((keys.numel(), n_rho))
+        todo = torch.ones(keys.numel(), dtype=torch.bool)
+        if reuse is not None and reuse.keys.numel():
+            at = torch.searchsorted(reuse.keys, keys).clamp(max=reuse.keys.numel() - 1)
+            todo = reuse.keys[at] != keys
+            done = ~todo
+            sigma[done], corr[done] = reuse.sigma_u[at[done]].detach(), reuse.corr_u[at[done]].detach()
+        if bool(todo.all()):
+            sigma, corr = self.window_net(window_input(w_pairs, inverse[first], cell[first], self.config.window_crop))
+        elif bool(todo.any()):
+            idx = todo.nonzero().squeeze(1)
+            s_new, c_new = self.window_net(window_input(w_pairs, inverse[first[idx]], cell[first[idx]],
+                                                        self.config.window_crop))
+            sigma, corr = sigma.index_put((idx,), s_new), corr.index_put((idx,), c_new)
+        return WindowParams(sigma[rows], corr[rows], keys, sigma, corr)
 
     def window(self, w_pairs: torch.Tensor, inverse: torch.Tensor, agent: torch.Tensor,
-               local: bool = True, cells: bool = True) -> Window:
+               local: bool = True, cells: bool = True, reuse: Window | None = None) -> Window:
         """The window of each sample at ``agent`` (B, ndim), on a block of cells around the agent
         that holds every cell that can be in it (see :func:`window_radius`); ``local=False``
         computes it on the whole map (the plain reference).
 
         A learned window's threshold (the mean density) is summed on a wider block than the one
         its cells are listed on. ``cells=False`` skips listing them (``box``, ``mask`` and ``scores``
-        are ``None``) when only :meth:`mask_at` is needed, as in the TD loss.
+        are ``None``) when only :meth:`mask_at` is needed, as in the TD loss. ``reuse``: an earlier
+        learned window on the same ``w_pairs``, whose network outputs are reused where the (pair,
+        cell) is the same (:meth:`window_params`).
         """
         shape = tuple(w_pairs.shape[1:])
         agent = agent.float()
@@ -258,14 +297,15 @@ class Planner(nn.Module):
             size = int(self.config.window)
             box = make_box(cell, shape, size // 2 if local else whole)
             return Window(box, square_mask(cell, box, size), None, None, None)
-        sigma, corr = self.window_params(w_pairs, inverse, agent)
+        params = self.window_params(w_pairs, inverse, agent, reuse.params if reuse is not None else None)
+        sigma, corr = params.sigma, params.corr
         wide = make_box(cell, shape, window_radius(agent, shape, sigma, corr) if local else whole)
         log_mean = log_mean_density(agent, shape, sigma, corr, wide)
         if not cells:
-            return Window(None, None, None, sigma, corr, agent, log_mean)
+            return Window(None, None, None, sigma, corr, agent, log_mean, params)
         box = make_box(cell, shape, window_radius(agent, shape, sigma, corr, cells_only=True)) if local else wide
         scores = window_scores(agent, shape, sigma, corr, box, log_mean)
-        return Window(box, scores >= 0, scores, sigma, corr, agent, log_mean)
+        return Window(box, scores >= 0, scores, sigma, corr, agent, log_mean, params)
 
     def mask_at(self, win: Window, cell: torch.Tensor) -> torch.Tensor:
         """The window at global cells (B, ndim): (B,) float; straight-through (hard value, soft
