@@ -24,7 +24,10 @@ at ``cell(a)`` with their gradient directly (:func:`~hidecli.planning.mvprop.pro
 starts from those cells). ``fast=False`` is the plain-autograd reference (one propagation per sample,
 whole-map windows) with the same loss and gradients (``tests/test_planning_grad.py``). It is CPU code;
 ``torch.set_num_threads(1)`` is best when anything else runs (its ops are small). The window network
-(the same in both paths) costs about as much as everything else together on batches of few pairs.
+(the same in both paths) runs once per distinct (pair, agent cell), at s and then only for the new keys
+at s' (:meth:`~hidecli.planning.planner.Planner.window_params`); the TD loss reads the window's exact
+score at ``cell(a)`` and lists no window cells at s. On batches whose states are all different the
+network costs about as much as everything else together.
 
 Batch (a dict of tensors or numpy arrays, B transitions):
 
