@@ -328,7 +328,7 @@ class Planner(nn.Module):
         box = win.box
         shape = tuple(w_pairs.shape[1:])
         agent = agent.float()
-        idx = inverse.unsqueeze(1) * box.flat.new_tensor(w_pairs[0].numel()) + box.flat
+        idx = (inverse * w_pairs[0].numel() + box.base).unsqueeze(1) + box.offsets  # flat, in w_pairs
         w = torch.take(w_pairs.detach().contiguous(), idx)
         cand = torch.gt(torch.take(free_pairs.contiguous(), idx), 0.5, out=torch.empty(idx.shape))
         if win.scores is not None:  # the learned window's mask is scores >= 0

@@ -269,7 +269,13 @@ class Box(NamedTuple):
     origin: torch.Tensor
     size: tuple[int, ...]
     coords: tuple[torch.Tensor, ...]
-    flat: torch.Tensor  # (B, cells) row-major index of each box cell in the map
+    base: torch.Tensor     # (B,) row-major index of the block's first cell in the map
+    offsets: torch.Tensor  # (cells,) row-major index of each block cell relative to the first
+
+    @property
+    def flat(self) -> torch.Tensor:
+        """(B, cells) row-major index of each block cell in the map (built when asked for)."""
+        return self.base.unsqueeze(1) + self.offsets
 
     @property
     def cells(self) -> int:
@@ -283,7 +289,7 @@ class Box(NamedTuple):
         B = self.origin.shape[0]
         rows = index if index is not None else torch.arange(B)
         M = values[0].numel()
-        return torch.take(values.contiguous(), rows.unsqueeze(1) * M + self.flat)
+        return torch.take(values.contiguous(), (rows * M + self.base).unsqueeze(1) + self.offsets)
 
     def local(self, cell: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Global cells (B, ndim) -> (flat index in the box (B,), whether inside the box (B,))."""
@@ -323,7 +329,7 @@ def make_box(agent_cell: torch.Tensor, shape: tuple[int, ...], radius: int) -> B
     for ax in range(1, ndim):
         base = base * shape[ax] + origin[:, ax]
         offsets = (offsets.unsqueeze(1) * shape[ax] + torch.arange(size[ax])).reshape(-1)
-    return Box(origin, size, tuple(coords), base.unsqueeze(1) + offsets)
+    return Box(origin, size, tuple(coords), base, offsets)
 
 
 def window_radius(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tensor,
