@@ -57,7 +57,7 @@ import torch
 import torch.nn.functional as F
 
 from hidecli.planning.planner import Planner, agent_cells, unique_pairs
-from hidecli.planning.window import _flat
+from hidecli.planning.window import flat_index
 
 BATCH_KEYS = ("maps", "agent", "action", "reward", "next_agent", "done")
 
@@ -103,7 +103,7 @@ class PlannerLearner:
 
         live = (done < 0.5).nonzero().squeeze(1)  # terminal transitions need no a'
         point = agent + action if cfg.relative else action
-        a_flat = _flat(agent_cells(point, shape), shape)  # cell(a), flat
+        a_flat = flat_index(agent_cells(point, shape), shape)  # cell(a), flat
         # target values (no gradient): per sample for the reference; for the fast path only for the
         # pairs of live transitions, then the online values (with gradient) per distinct pair, with the
         # target's step counts as a hint (the online maps converge almost as the target's: pairs that
@@ -140,7 +140,7 @@ class PlannerLearner:
                 inv_live, nxt_live = inverse[live], next_agent[live]
                 # a' = the online planner's greedy cell at s'
                 win_next = online.window(w_det, inv_live, nxt_live, local=fast, reuse=win)
-                a_next = _flat(online.select(w_det, free, inv_live, win_next, nxt_live), shape)
+                a_next = flat_index(online.select(w_det, free, inv_live, win_next, nxt_live), shape)
                 # a' lies inside the online window by construction, so its masked value is its value
                 v_next = w_t.reshape(w_t.shape[0], -1)[inv_t[live], a_next]
                 y[live] = reward[live] + self.gamma * H * (torch.exp(v_next) - 1.0)

@@ -44,8 +44,8 @@ import torch.nn as nn
 
 from hidecli.errors import HideError
 from hidecli.planning import mvprop
-from hidecli.planning.window import (Box, _flat, WindowNet, correlations, distances2, log_mean_density, make_box,
-                                     score_at, square_mask, straight_through_mask, window_input,
+from hidecli.planning.window import (Box, WindowNet, correlations, distances2, log_mean_density, make_box,
+                                     flat_index, score_at, square_mask, straight_through_mask, window_input,
                                      window_radius, window_scores)
 
 WINDOWS = ("learned", "3", "5", "9")
@@ -250,14 +250,14 @@ class Planner(nn.Module):
         """Learned window: ``sigma`` (B, ndim) and correlation outputs (B, n_rho) at these positions.
 
         The network's input depends only on the pair and the agent's *cell*, so it runs once per
-        distinct (pair, cell): training batches repeat them a lot (a HiDe batch of 1024 ball
-        transitions and their ~600 next states held ~200-400 distinct ones). ``reuse``: an earlier
+        distinct (pair, cell): training batches repeat them a lot (the real ball batch of
+        ``benchmarks/planner_update.py`` holds 286 among its 1024 states). ``reuse``: an earlier
         result on the same ``w_pairs`` (e.g. the TD loss's at s, for s'), whose rows are taken as
         they are (detached) instead of being computed again.
         """
         shape = tuple(w_pairs.shape[1:])
         cell = agent_cells(agent, shape)
-        keys, rows = torch.unique(inverse * w_pairs[0].numel() + _flat(cell, shape), return_inverse=True)
+        keys, rows = torch.unique(inverse * w_pairs[0].numel() + flat_index(cell, shape), return_inverse=True)
         first = _first_index(rows, rows.numel())
         ndim, n_rho = self.config.ndim, self.config.ndim * (self.config.ndim - 1) // 2
         sigma = agent.new_empty((keys.numel(), ndim))

@@ -140,7 +140,7 @@ def window_input(w_pairs: torch.Tensor, inverse: torch.Tensor, agent_cell: torch
     shape = tuple(w_pairs.shape[1:])
     ndim = len(shape)
     w_pairs = w_pairs.detach()
-    wa = w_pairs.reshape(w_pairs.shape[0], -1)[inverse, _flat(agent_cell, shape)].view(B, *([1] * ndim))
+    wa = w_pairs.reshape(w_pairs.shape[0], -1)[inverse, flat_index(agent_cell, shape)].view(B, *([1] * ndim))
     bshape = (B,) + (1,) * ndim
     if crop and crop > 0:
         r = crop // 2
@@ -154,13 +154,13 @@ def window_input(w_pairs: torch.Tensor, inverse: torch.Tensor, agent_cell: torch
     else:
         w_c = w_pairs[inverse]
         onehot = torch.zeros_like(w_c).reshape(B, -1)
-        onehot.scatter_(1, _flat(agent_cell, shape).unsqueeze(1), 1.0)
+        onehot.scatter_(1, flat_index(agent_cell, shape).unsqueeze(1), 1.0)
         onehot = onehot.view_as(w_c)
     feat = torch.nan_to_num(torch.tanh(w_c - wa), nan=-1.0)  # nan: -inf - (-inf)
     return torch.stack([feat, onehot], dim=-1).movedim(-1, 1)  # channels-last memory: the CNN's layout
 
 
-def _flat(cell: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
+def flat_index(cell: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
     idx = torch.zeros(cell.shape[0], dtype=torch.long)
     for ax, s in enumerate(shape):
         idx = idx * s + cell[:, ax]
