@@ -161,6 +161,7 @@ def window_input(w_pairs: torch.Tensor, inverse: torch.Tensor, agent_cell: torch
 
 
 def flat_index(cell: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
+    """Cells (B, ndim) long -> their row-major index in a map of ``shape`` (B,)."""
     idx = torch.zeros(cell.shape[0], dtype=torch.long)
     for ax, s in enumerate(shape):
         idx = idx * s + cell[:, ax]
