@@ -3,6 +3,10 @@
 Only the metadata changes: the tensors, and so the artifact's checksum, stay as they were. Each layer
 gets, per layout, its own seed's result (success rate, episodes, successes) with the protocol, the
 evaluation seed and the layer it was composed with; the file is rewritten atomically.
+
+A result obtained in another agent's environment (a cross-agent composition: the ball's planner on
+the ant's controller runs in the ant's mazes) is recorded in the visiting layer's card under
+``LAYOUT@AGENT`` (``complex-training@ant``), so it never replaces the layer's results with its own agent.
 """
 
 from __future__ import annotations
@@ -36,19 +40,22 @@ def record_evaluation(results_path: str | Path, zoo_dir: str | Path | None = Non
     Returns the files rewritten. Layers that are not in the local zoo (paths, hub files) are skipped."""
     data = _read_results(Path(results_path))
     seeds = data["agent"].get("seeds", []) if isinstance(data["agent"], dict) else []
-    layers: dict[str, dict[str, Any]] = {}  # checksum -> {"ref", "other"}
+    env_agent = data["agent"].get("agent") if isinstance(data["agent"], dict) else None
+    layers: dict[str, dict[str, Any]] = {}  # checksum -> {"ref", "with", "suffix"}
     for entry in seeds:
         p, c = entry.get("planner", {}), entry.get("controller", {})
         for mine, other in ((p, c), (c, p)):
             if mine.get("source") == "zoo" and mine.get("zoo"):
-                layers[mine["checksum"]] = {"ref": mine["zoo"], "with": other.get("ref")}
+                visiting = env_agent is not None and mine.get("agent") not in (None, env_agent)
+                layers[mine["checksum"]] = {"ref": mine["zoo"], "with": other.get("ref"),
+                                            "suffix": f"@{env_agent}" if visiting else ""}
     updates: dict[str, dict[str, Any]] = {k: {} for k in layers}
     for res in data["results"]:
         for ps in res.get("per_seed", []):
             for key in ("planner", "controller"):
                 checksum = ps.get(key)
                 if checksum in updates:
-                    updates[checksum][res["layout"]] = {
+                    updates[checksum][res["layout"] + layers[checksum]["suffix"]] = {
                         "success_rate": float(ps["success_rate"]),
                         "episodes": int(ps["episodes"]),
                         "successes": int(ps["successes"]),
