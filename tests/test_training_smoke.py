@@ -146,6 +146,16 @@ def test_planner_mode_refuses_a_controller_of_another_horizon(controller_run, tm
                                 "controller": str(controller_run[0])})
     with pytest.raises(HideError, match="H=10"):
         train_run(cfg, tmp_path / "p")
+    assert not (tmp_path / "p").exists()  # refused before any folder is made
+
+
+def test_planner_mode_refuses_another_agents_controller_before_making_the_run(controller_run, tmp_path):
+    from hidecli.cli import main
+
+    out = tmp_path / "p"
+    code = main(["train", "planner", "--agent", "ant", "--controller", str(controller_run[0]),
+                 "--layout", "simple-training", "--steps", "100", "--out", str(out)])
+    assert code == 2 and not out.exists()
 
 
 def test_sigint_stops_after_the_episode_with_a_checkpoint(tmp_path):

@@ -27,9 +27,15 @@ def preflight(cfg: TrainConfig) -> None:
     env_class(cfg.agent)
     load_layouts(cfg.layout)
     if cfg.mode == "planner":
+        from hidecli.training.hierarchy import check_controller_fits, make_training_env
         from hidecli.training.runs import load_controller
 
-        load_controller(cfg.controller)
+        controller = load_controller(cfg.controller)
+        env = make_training_env(cfg)
+        try:
+            check_controller_fits(controller, env, cfg)
+        finally:
+            env.close()
 
 
 def train_controller(cfg: ControllerTrainConfig, out: str | os.PathLike, **kw: Any) -> TrainResult:

@@ -324,7 +324,7 @@ def build_levels(cfg: TrainConfig, rng: np.random.Generator, *, env_factory: Cal
         from hidecli.training.runs import load_controller
 
         controller = load_controller(cfg.controller)
-        _check_controller_fits(controller, env, cfg)
+        check_controller_fits(controller, env, cfg)
     else:
         controller = Controller(ControllerConfig.for_env(env, horizon=cfg.horizon))
     learns = cfg.mode != "planner" or cfg.finetune
@@ -351,7 +351,7 @@ def build_levels(cfg: TrainConfig, rng: np.random.Generator, *, env_factory: Cal
     return Levels(cfg, env, eval_env, rng, controller, ddpg, controller_replay, proposer, planner_replay)
 
 
-def _check_controller_fits(controller: Controller, env, cfg: TrainConfig) -> None:
+def check_controller_fits(controller: Controller, env, cfg: TrainConfig) -> None:
     c = controller.config
     want = (env.controller_observation_dim, env.action_space.shape[0], env.goal_dim)
     got = (c.obs_dim, c.action_dim, c.subgoal_dim)
