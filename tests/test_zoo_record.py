@@ -60,3 +60,20 @@ def test_cross_agent_results_go_under_layout_at_agent_in_the_visiting_card(tmp_p
     assert planner["complex-training@ant"]["composed_with"] == "ant/controller@v1-seed1"
     controller = load_artifact(zoo / "ant" / "controller" / "v1-seed1.safetensors").meta.evaluation
     assert controller["complex-training"]["composed_with"] == "ball/planner@v1-seed1"
+
+
+def test_a_layer_in_several_compositions_gets_their_sum(tmp_path):
+    """One controller under each seed's planner: its card sums the compositions and lists the partners."""
+    zoo = tmp_path / "zoo"
+    shutil.copytree(ZOO_DIR / "ball", zoo / "ball")
+    out = tmp_path / "eval.json"
+    assert main(["eval", "ball/planner@v1-seed{seed}+ball/controller@v1-seed1", "--seeds", "1,2", "--zoo", str(zoo),
+                 "--layouts", "complex-training", "--episodes", "2", "--json", str(out), "-q"]) == 0
+    per_seed = json.loads(out.read_text())["results"][0]["per_seed"]
+    assert main(["zoo", "record-eval", str(out), "--zoo", str(zoo)]) == 0
+    card = load_artifact(zoo / "ball" / "controller" / "v1-seed1.safetensors").meta.evaluation["complex-training"]
+    assert card["episodes"] == 4
+    assert card["successes"] == sum(ps["successes"] for ps in per_seed)
+    assert card["composed_with"] == ["ball/planner@v1-seed1", "ball/planner@v1-seed2"]
+    one = load_artifact(zoo / "ball" / "planner" / "v1-seed2.safetensors").meta.evaluation["complex-training"]
+    assert one["episodes"] == 2 and one["composed_with"] == "ball/controller@v1-seed1"

@@ -4,7 +4,9 @@ Only the metadata changes: the tensors, and so the artifact's checksum, stay as 
 gets, per layout, its own seed's result (success rate, episodes, successes) with the protocol, the
 evaluation seed and the layer it was composed with; the file is rewritten atomically.
 
-A result obtained in another agent's environment (a cross-agent composition: the ball's planner on
+A layer that takes part in several of the file's compositions (one planner over each seed's controller)
+gets their sum, with the partners listed in ``composed_with``. A result obtained in another agent's
+environment (a cross-agent composition: the ball's planner on
 the ant's controller runs in the ant's mazes) is recorded in the visiting layer's card under
 ``LAYOUT@AGENT`` (``complex-training@ant``), so it never replaces the layer's results with its own agent.
 """
@@ -41,30 +43,47 @@ def record_evaluation(results_path: str | Path, zoo_dir: str | Path | None = Non
     data = _read_results(Path(results_path))
     seeds = data["agent"].get("seeds", []) if isinstance(data["agent"], dict) else []
     env_agent = data["agent"].get("agent") if isinstance(data["agent"], dict) else None
-    layers: dict[str, dict[str, Any]] = {}  # checksum -> {"ref", "with", "suffix"}
+    layers: dict[str, dict[str, Any]] = {}  # checksum -> {"ref", "suffix"}
+    refs: dict[str, str] = {}                # checksum -> reference, for every layer of the file
     for entry in seeds:
-        p, c = entry.get("planner", {}), entry.get("controller", {})
-        for mine, other in ((p, c), (c, p)):
+        for mine in (entry.get("planner", {}), entry.get("controller", {})):
+            refs[mine.get("checksum")] = mine.get("ref")
             if mine.get("source") == "zoo" and mine.get("zoo"):
                 visiting = env_agent is not None and mine.get("agent") not in (None, env_agent)
-                layers[mine["checksum"]] = {"ref": mine["zoo"], "with": other.get("ref"),
-                                            "suffix": f"@{env_agent}" if visiting else ""}
-    updates: dict[str, dict[str, Any]] = {k: {} for k in layers}
+                layers[mine["checksum"]] = {"ref": mine["zoo"], "suffix": f"@{env_agent}" if visiting else ""}
+    # A layer can take part in several of the file's compositions (one planner over each seed's
+    # controller): its entry then sums them, and `composed_with` lists the partners.
+    sums: dict[str, dict[str, dict[str, Any]]] = {k: {} for k in layers}
     for res in data["results"]:
         for ps in res.get("per_seed", []):
-            for key in ("planner", "controller"):
+            for key, partner in (("planner", "controller"), ("controller", "planner")):
                 checksum = ps.get(key)
-                if checksum in updates:
-                    updates[checksum][res["layout"] + layers[checksum]["suffix"]] = {
-                        "success_rate": float(ps["success_rate"]),
-                        "episodes": int(ps["episodes"]),
-                        "successes": int(ps["successes"]),
-                        "mean_steps": ps.get("mean_steps"),
-                        "episode_seed": res.get("episode_seed"),
-                        "composed_with": layers[checksum]["with"],
-                        "protocol": PROTOCOL,
-                        "versions": data.get("versions", {}),
-                    }
+                if checksum not in sums:
+                    continue
+                acc = sums[checksum].setdefault(res["layout"] + layers[checksum]["suffix"], {
+                    "episodes": 0, "successes": 0, "steps": 0.0, "steps_known": True, "with": [],
+                    "episode_seed": res.get("episode_seed")})
+                acc["episodes"] += int(ps["episodes"])
+                acc["successes"] += int(ps["successes"])
+                if ps.get("mean_steps") is None:
+                    acc["steps_known"] = False
+                else:
+                    acc["steps"] += float(ps["mean_steps"]) * int(ps["episodes"])
+                other = refs.get(ps.get(partner))
+                if other not in acc["with"]:
+                    acc["with"].append(other)
+    updates: dict[str, dict[str, Any]] = {}
+    for checksum, per_key in sums.items():
+        updates[checksum] = {
+            key: {"success_rate": acc["successes"] / acc["episodes"] if acc["episodes"] else 0.0,
+                  "episodes": acc["episodes"],
+                  "successes": acc["successes"],
+                  "mean_steps": acc["steps"] / acc["episodes"] if acc["steps_known"] and acc["episodes"] else None,
+                  "episode_seed": acc["episode_seed"],
+                  "composed_with": acc["with"][0] if len(acc["with"]) == 1 else acc["with"],
+                  "protocol": PROTOCOL,
+                  "versions": data.get("versions", {})}
+            for key, acc in per_key.items()}
     written = []
     for checksum, evaluation in updates.items():
         if not evaluation:
