@@ -36,9 +36,9 @@ def test_record_eval_refuses_a_file_that_is_not_an_evaluation(tmp_path, capsys):
     assert len(err) == 1 and "x.json" in err[0]
 
 
-def test_cross_agent_results_go_under_layout_at_agent_in_the_visiting_card(tmp_path):
-    """The ball's planner on an ant's controller runs in the ant's mazes: the ant controller's card gets
-    the layout, the ball planner's card gets `layout@ant` and keeps its own result for the layout."""
+def test_cross_agent_results_go_under_their_own_key_in_both_cards(tmp_path):
+    """The ball's planner on an ant's controller: both cards get `layout@ball+ant`, and keep their
+    results with their own agent's partner for the layout."""
     from hidecli.training import ControllerTrainConfig, train_run
 
     zoo = tmp_path / "zoo"
@@ -49,6 +49,7 @@ def test_cross_agent_results_go_under_layout_at_agent_in_the_visiting_card(tmp_p
                                     eval_every=0), run)
     assert main(["train", "export", str(run), "--which", "final", "--zoo-dir", str(zoo)]) == 0
     planner_path = zoo / "ball" / "planner" / "v1-seed1.safetensors"
+    controller_path = zoo / "ant" / "controller" / "v1-seed1.safetensors"
     own = load_artifact(planner_path).meta.evaluation["complex-training"]
     out = tmp_path / "eval.json"
     assert main(["eval", "ball/planner@v1-seed{seed}+ant/controller@v1-seed1", "--seeds", "1", "--zoo", str(zoo),
@@ -56,10 +57,11 @@ def test_cross_agent_results_go_under_layout_at_agent_in_the_visiting_card(tmp_p
     assert main(["zoo", "record-eval", str(out), "--zoo", str(zoo)]) == 0
     planner = load_artifact(planner_path).meta.evaluation
     assert planner["complex-training"] == own                      # the ball's own result is kept
-    assert planner["complex-training@ant"]["episodes"] == 1
-    assert planner["complex-training@ant"]["composed_with"] == "ant/controller@v1-seed1"
-    controller = load_artifact(zoo / "ant" / "controller" / "v1-seed1.safetensors").meta.evaluation
-    assert controller["complex-training"]["composed_with"] == "ball/planner@v1-seed1"
+    assert planner["complex-training@ball+ant"]["episodes"] == 1
+    assert planner["complex-training@ball+ant"]["composed_with"] == "ant/controller@v1-seed1"
+    controller = load_artifact(controller_path).meta.evaluation
+    assert "complex-training" not in controller
+    assert controller["complex-training@ball+ant"]["composed_with"] == "ball/planner@v1-seed1"
 
 
 def test_a_layer_in_several_compositions_gets_their_sum(tmp_path):

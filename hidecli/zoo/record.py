@@ -5,10 +5,9 @@ gets, per layout, its own seed's result (success rate, episodes, successes) with
 evaluation seed and the layer it was composed with; the file is rewritten atomically.
 
 A layer that takes part in several of the file's compositions (one planner over each seed's controller)
-gets their sum, with the partners listed in ``composed_with``. A result obtained in another agent's
-environment (a cross-agent composition: the ball's planner on
-the ant's controller runs in the ant's mazes) is recorded in the visiting layer's card under
-``LAYOUT@AGENT`` (``complex-training@ant``), so it never replaces the layer's results with its own agent.
+gets their sum, with the partners listed in ``composed_with``. A cross-agent composition's results (the
+ball's planner on the ant's controller) are recorded in both cards under ``LAYOUT@PLANNER+CONTROLLER``
+agents (``complex-training@ball+ant``), so they never replace a layer's results with its own agent.
 """
 
 from __future__ import annotations
@@ -42,15 +41,16 @@ def record_evaluation(results_path: str | Path, zoo_dir: str | Path | None = Non
     Returns the files rewritten. Layers that are not in the local zoo (paths, hub files) are skipped."""
     data = _read_results(Path(results_path))
     seeds = data["agent"].get("seeds", []) if isinstance(data["agent"], dict) else []
-    env_agent = data["agent"].get("agent") if isinstance(data["agent"], dict) else None
     layers: dict[str, dict[str, Any]] = {}  # checksum -> {"ref", "suffix"}
     refs: dict[str, str] = {}                # checksum -> reference, for every layer of the file
     for entry in seeds:
-        for mine in (entry.get("planner", {}), entry.get("controller", {})):
+        p, c = entry.get("planner", {}), entry.get("controller", {})
+        cross = p.get("agent") != c.get("agent")
+        suffix = f"@{p.get('agent')}+{c.get('agent')}" if cross else ""
+        for mine in (p, c):
             refs[mine.get("checksum")] = mine.get("ref")
             if mine.get("source") == "zoo" and mine.get("zoo"):
-                visiting = env_agent is not None and mine.get("agent") not in (None, env_agent)
-                layers[mine["checksum"]] = {"ref": mine["zoo"], "suffix": f"@{env_agent}" if visiting else ""}
+                layers[mine["checksum"]] = {"ref": mine["zoo"], "suffix": suffix}
     # A layer can take part in several of the file's compositions (one planner over each seed's
     # controller): its entry then sums them, and `composed_with` lists the partners.
     sums: dict[str, dict[str, dict[str, Any]]] = {k: {} for k in layers}
