@@ -15,3 +15,13 @@ class EnvError(HideError):
 
 class ArtifactError(HideError):
     """A trained-layer artifact is missing, corrupt, of an unknown format, or does not fit."""
+
+
+def refuse_unknown_fields(cls, d, prefix: str, error: type[HideError] = HideError) -> None:
+    """Raise ``error("<prefix> a, b")`` when the dict ``d`` has keys that are not fields of the dataclass
+    ``cls`` (the strict half of every config's ``from_dict``)."""
+    import dataclasses
+
+    unknown = sorted(set(d) - {f.name for f in dataclasses.fields(cls)})
+    if unknown:
+        raise error(f"{prefix} {', '.join(unknown)}")

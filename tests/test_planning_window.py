@@ -10,7 +10,7 @@ import torch
 from hidecli.planning import Planner, PlannerConfig, PlannerLearner
 from hidecli.planning.planner import agent_cells
 from hidecli.planning.window import (cell_centres, correlations, covariance, log_density, log_mean_density,
-                                     make_box, score_at, straight_through_mask, window_radius, window_scores)
+                                     make_box, score_at, straight_through_mask, window_radii, window_scores)
 from test_planning_helpers import maps_of, random_grid  # noqa: F401
 
 
@@ -39,12 +39,12 @@ def test_mask_keeps_cells_at_or_above_mean_density_and_box_is_exact():
     expected = pdf >= pdf.mean(dim=1, keepdim=True)
     full = window_scores(agent, shape, sigma, corr) >= 0
     assert torch.equal(full, expected)
-    box = make_box(agent_cells(agent, shape), shape, window_radius(agent, shape, sigma, corr))
+    box = make_box(agent_cells(agent, shape), shape, window_radii(agent, shape, sigma, corr)[0])
     local = window_scores(agent, shape, sigma, corr, box) >= 0
     assert torch.equal(box.scatter(local, shape).reshape(B, -1), expected)
     assert expected.any(dim=1).all()
     # the window's cells listed on the tight block, with the threshold summed on the wide one
-    tight = make_box(agent_cells(agent, shape), shape, window_radius(agent, shape, sigma, corr, cells_only=True))
+    tight = make_box(agent_cells(agent, shape), shape, window_radii(agent, shape, sigma, corr)[1])
     assert tight.cells < box.cells
     log_mean = log_mean_density(agent, shape, sigma, corr, box)
     cells = window_scores(agent, shape, sigma, corr, tight, log_mean) >= 0

@@ -27,7 +27,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from hidecli.errors import ArtifactError
+from hidecli.errors import ArtifactError, refuse_unknown_fields
 
 
 @dataclass
@@ -60,10 +60,7 @@ class ControllerConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "ControllerConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ArtifactError(f"controller config: unknown fields {', '.join(sorted(unknown))}")
+        refuse_unknown_fields(cls, d, "controller config: unknown fields", ArtifactError)
         missing = [f.name for f in fields(cls) if f.name not in d and f.default is MISSING
                    and f.default_factory is MISSING]
         if missing:

@@ -42,11 +42,11 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from hidecli.errors import HideError
+from hidecli.errors import HideError, refuse_unknown_fields
 from hidecli.planning import mvprop
 from hidecli.planning.window import (Box, WindowNet, correlations, distances2, log_mean_density, make_box,
                                      flat_index, score_at, square_mask, straight_through_mask, window_input,
-                                     window_radius, window_scores)
+                                     window_radii, window_scores)
 
 WINDOWS = ("learned", "3", "5", "9")
 
@@ -94,10 +94,7 @@ class PlannerConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "PlannerConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise HideError(f"planner config: unknown field(s) {', '.join(unknown)}")
+        refuse_unknown_fields(cls, d, "planner config: unknown field(s)")
         return cls(**d)
 
 
@@ -280,7 +277,7 @@ class Planner(nn.Module):
     def window(self, w_pairs: torch.Tensor, inverse: torch.Tensor, agent: torch.Tensor,
                local: bool = True, cells: bool = True, reuse: Window | None = None) -> Window:
         """The window of each sample at ``agent`` (B, ndim), on a block of cells around the agent
-        that holds every cell that can be in it (see :func:`window_radius`); ``local=False``
+        that holds every cell that can be in it (see :func:`~hidecli.planning.window.window_radii`); ``local=False``
         computes it on the whole map (the plain reference).
 
         A learned window's threshold (the mean density) is summed on a wider block than the one
@@ -299,11 +296,12 @@ class Planner(nn.Module):
             return Window(box, square_mask(cell, box, size), None, None, None)
         params = self.window_params(w_pairs, inverse, agent, reuse.params if reuse is not None else None)
         sigma, corr = params.sigma, params.corr
-        wide = make_box(cell, shape, window_radius(agent, shape, sigma, corr) if local else whole)
+        r_wide, r_tight = window_radii(agent, shape, sigma, corr) if local else (whole, whole)
+        wide = make_box(cell, shape, r_wide)
         log_mean = log_mean_density(agent, shape, sigma, corr, wide)
         if not cells:
             return Window(None, None, None, sigma, corr, agent, log_mean, params)
-        box = make_box(cell, shape, window_radius(agent, shape, sigma, corr, cells_only=True)) if local else wide
+        box = make_box(cell, shape, r_tight) if local else wide
         scores = window_scores(agent, shape, sigma, corr, box, log_mean)
         return Window(box, scores >= 0, scores, sigma, corr, agent, log_mean, params)
 

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from hidecli.errors import HideError
+from hidecli.errors import HideError, refuse_unknown_fields
 
 BACKENDS = ("auto", "ompl", "numpy")
 
@@ -83,10 +83,7 @@ class RRTConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "RRTConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise HideError(f"rrt config: unknown field(s) {', '.join(unknown)}")
+        refuse_unknown_fields(cls, d, "rrt config: unknown field(s)")
         return cls(**d)
 
 

@@ -285,13 +285,6 @@ class Box(NamedTuple):
             n *= s
         return n
 
-    def gather(self, values: torch.Tensor, index: torch.Tensor | None = None) -> torch.Tensor:
-        """``values`` (B or N, *S) -> (B, cells); ``index`` (B,) picks rows (e.g. the pair of each sample)."""
-        B = self.origin.shape[0]
-        rows = index if index is not None else torch.arange(B)
-        M = values[0].numel()
-        return torch.take(values.contiguous(), (rows * M + self.base).unsqueeze(1) + self.offsets)
-
     def local(self, cell: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Global cells (B, ndim) -> (flat index in the box (B,), whether inside the box (B,))."""
         loc = cell - self.origin
@@ -333,23 +326,21 @@ def make_box(agent_cell: torch.Tensor, shape: tuple[int, ...], radius: int) -> B
     return Box(origin, size, tuple(coords), base, offsets)
 
 
-def window_radius(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tensor,
-                  corr: torch.Tensor, cells_only: bool = False) -> int:
-    """A radius (cells, for the whole batch) for the blocks (:func:`make_box`) the window needs.
+def window_radii(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tensor,
+                 corr: torch.Tensor) -> tuple[int, int]:
+    """Two radii (cells, for the whole batch) for the blocks (:func:`make_box`) a window needs:
+    ``(wide, tight)``.
 
-    Normaliser (default): cells whose ``-quad/2`` is more than ``cut = log(M) + 18`` below that of the
+    Wide, the normaliser's: cells whose ``-quad/2`` is more than ``cut = log(M) + 18`` below that of the
     agent's own cell lie below the mean density and change the mean by less than float32 resolution,
     so they are left out of it. They satisfy ``|d|^2 > lambda_max * (quad_own + 2 cut)``.
 
-    ``cells_only``: a block that holds every window cell, much smaller. A window cell has
-    ``lq >= lse - log M >= lq_own - log M`` (``lq = -quad/2``; the sum
-    ``lse`` includes the own cell), so ``|d|^2 <= lambda_max * (quad_own + 2 log M)``.
+    Tight: a block that holds every window cell, much smaller. A window cell has
+    ``lq >= lse - log M >= lq_own - log M`` (``lq = -quad/2``; the sum ``lse`` includes the own cell),
+    so ``|d|^2 <= lambda_max * (quad_own + 2 log M)``.
     """
     with torch.no_grad():
-        M = 1
-        for s in shape:
-            M *= s
-        cut = math.log(M) + (0.0 if cells_only else 18.0)
+        log_m = math.log(_numel(shape))
         C = cholesky_factor(sigma, corr)
         cov = C @ C.transpose(1, 2)
         if cov.shape[1] == 2:  # exact largest eigenvalue
@@ -359,8 +350,8 @@ def window_radius(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tens
             lam = cov.abs().sum(dim=2).max(dim=1).values
         own = torch.floor(agent) + 0.5
         quad_own = _quad([(own - agent)[:, ax] for ax in range(agent.shape[1])], C)
-        r = torch.sqrt(lam * (quad_own + 2 * cut)).max()
-        return int(math.ceil(float(r))) + 1
+        return tuple(int(math.ceil(float(torch.sqrt(lam * (quad_own + 2 * cut)).max()))) + 1
+                     for cut in (log_m + 18.0, log_m))
 
 
 def _numel(shape: tuple[int, ...]) -> int:
@@ -384,7 +375,7 @@ def log_mean_density(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.T
                      corr: torch.Tensor, box: Box | None = None) -> torch.Tensor:
     """``log`` of the mean over the map's M cells of ``exp(-quad/2)`` (B, 1): the window's threshold.
 
-    With a ``box`` (:func:`window_radius`) the cells outside it are left out of the sum, which changes
+    With a ``box`` (:func:`window_radii`) the cells outside it are left out of the sum, which changes
     it by less than float32 resolution."""
     lq = _lq_on(agent, shape, cholesky_factor(sigma, corr), box)
     top = lq.detach().amax(dim=1, keepdim=True)

@@ -21,10 +21,10 @@ from __future__ import annotations
 import ast
 import inspect
 import textwrap
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import Any
 
-from hidecli.errors import HideError
+from hidecli.errors import HideError, refuse_unknown_fields
 
 MODES = ("controller", "planner", "hide")
 
@@ -85,10 +85,7 @@ class _CommonConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]):
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise HideError(f"{cls.__name__}: unknown fields {', '.join(unknown)}")
+        refuse_unknown_fields(cls, d, f"{cls.__name__}: unknown fields")
         return cls(**d)
 
     def validate(self) -> None:
