@@ -9,7 +9,7 @@ import torch
 
 from hidecli.planning import Planner, PlannerConfig, PlannerLearner
 from hidecli.planning.planner import agent_cells
-from hidecli.planning.window import (cell_centres, correlations, covariance, log_density, log_mean_density,
+from hidecli.planning.window import (_sigma_init_logit, cell_centres, correlations, covariance, log_density, log_mean_density,
                                      make_box, score_at, straight_through_mask, window_radii, window_scores)
 from test_planning_helpers import maps_of, random_grid  # noqa: F401
 
@@ -140,30 +140,62 @@ def test_3d_planner_on_12_cubed_and_its_update():
     assert planner.window_net.conv1.weight.grad is not None
 
 
-@pytest.mark.parametrize("ndim", [2, 3])
-def test_dense_last_convolution_equals_the_convolution(ndim):
-    """The window network's last 3^ndim convolution on its 2^ndim image runs as one matrix product
-    (window._global_max_dense_conv); values and gradients must be the convolution's."""
-    from hidecli.planning.window import WindowNet, _global_max_dense_conv
+def _plain_window_net(net, x):
+    """The window network with the library's convolutions throughout (what window.WindowNet computes)."""
+    pool = torch.nn.functional.max_pool2d if net.ndim == 2 else torch.nn.functional.max_pool3d
+    h = pool(net.conv1(x), 2, ceil_mode=True).relu()
+    h = pool(net.conv2(h), 2, ceil_mode=True).relu()
+    h = net.conv3(h).flatten(2).amax(dim=2)
+    out = net.head(torch.relu(net.fc2(torch.relu(net.fc1(h)))))
+    sigma = net.sigma_max * torch.sigmoid(out[:, : net.ndim] + _sigma_init_logit(net.sigma_max)) + 0.01
+    return sigma, torch.tanh(out[:, net.ndim:]).clamp(-0.99, 0.99)
 
-    torch.manual_seed(ndim)
-    net = WindowNet(ndim=ndim, crop=5)
-    h = torch.randn(37, 32, *([2] * ndim), requires_grad=True)
-    params = [h, net.conv3.weight, net.conv3.bias]
-    ref = net.conv3(h).flatten(2).amax(dim=2)
-    fast = _global_max_dense_conv(net.conv3, h)
-    assert torch.allclose(fast, ref, atol=1e-5)
+
+@pytest.mark.parametrize("ndim, size, c_in", [(2, 5, 2), (2, 3, 32), (2, 2, 32), (3, 3, 32), (3, 2, 32)])
+def test_dense_convolution_equals_the_convolution(ndim, size, c_in):
+    """A convolution on a tiny image as one matrix product (window._dense_conv, which the network uses
+    for its last convolution): values and gradients must be the convolution's (float64), and a wrong
+    tap layout (the kernel flipped) must be caught."""
+    from hidecli.planning.window import _dense_conv
+
+    torch.manual_seed(ndim * 10 + size)
+    conv = (torch.nn.Conv2d if ndim == 2 else torch.nn.Conv3d)(c_in, 32, 3, padding=1).double()
+    h = torch.randn(37, c_in, *([size] * ndim), requires_grad=True, dtype=torch.float64)
+    params = [h, conv.weight, conv.bias]
+    ref = conv(h)
+    fast = _dense_conv(conv, h).movedim(1, 2).reshape(ref.shape)
+    assert torch.allclose(fast, ref, rtol=1e-12, atol=1e-12)
     up = torch.randn_like(ref)
     g_ref = torch.autograd.grad((ref * up).sum(), params)
     g_fast = torch.autograd.grad((fast * up).sum(), params)
     for a, b in zip(g_ref, g_fast):
-        assert torch.allclose(a, b, rtol=1e-4, atol=1e-5)
-    # a wrong tap layout (e.g. the kernel flipped) gives other values: the comparison can fail
-    flipped = torch.nn.Conv2d(32, 32, 3, padding=1) if ndim == 2 else torch.nn.Conv3d(32, 32, 3, padding=1)
+        assert torch.allclose(a, b, rtol=1e-12, atol=1e-12)
     with torch.no_grad():
-        flipped.weight.copy_(net.conv3.weight.flip(*range(2, 2 + ndim)))
-        flipped.bias.copy_(net.conv3.bias)
-    assert not torch.allclose(_global_max_dense_conv(flipped, h), ref, atol=1e-3)
+        conv.weight.copy_(conv.weight.flip(*range(2, 2 + ndim)))
+    assert not torch.allclose(_dense_conv(conv, h).movedim(1, 2).reshape(ref.shape), ref, atol=1e-3)
+
+
+@pytest.mark.parametrize("ndim", [2, 3])
+def test_window_network_equals_the_plain_convolutional_network(ndim):
+    from hidecli.planning.window import WindowNet
+
+    torch.manual_seed(ndim)
+    net = WindowNet(ndim=ndim, crop=5).double()
+    with torch.no_grad():
+        net.head.weight.mul_(10)  # outputs away from their initial constants
+    x = torch.randn(41, 2, *([5] * ndim), dtype=torch.float64)
+    x[:7, 0, 3:] = -1.0  # part of the crop outside the map: equal inputs, ties in the pooling
+    x[:, 1] = 0
+    x[(slice(None), 1) + (2,) * ndim] = 1.0  # the agent's one-hot at the crop's centre
+    params = list(net.parameters())
+    fast, ref = net(x), _plain_window_net(net, x)
+    up = [torch.randn_like(t) for t in ref]
+    for a, b in zip(fast, ref):
+        assert torch.allclose(a, b, rtol=1e-12, atol=1e-12)
+    g_fast = torch.autograd.grad(sum((t * u).sum() for t, u in zip(fast, up)), params)
+    g_ref = torch.autograd.grad(sum((t * u).sum() for t, u in zip(ref, up)), params)
+    for a, b in zip(g_fast, g_ref):
+        assert torch.allclose(a, b, rtol=1e-10, atol=1e-12)
 
 
 def test_window_network_runs_once_per_pair_and_cell_with_the_same_outputs_and_gradients():
@@ -198,3 +230,30 @@ def test_window_network_runs_once_per_pair_and_cell_with_the_same_outputs_and_gr
     assert calls[0] < calls[1]
     assert torch.allclose(p2.sigma, fresh.sigma, atol=1e-6) and torch.allclose(p2.corr, fresh.corr, atol=1e-6)
     hook.remove()
+
+
+@pytest.mark.parametrize("ndim", [2, 3])
+def test_log_mean_density_fused_sum_has_exact_values_and_gradients(ndim):
+    """log_mean_density sums on a block in one fused Function (window._LogSumExpQuad) with a
+    hand-written backward: its values must be the log of the mean density over the map, and its
+    gradients (to sigma and corr) those of finite differences, in float64; a box that leaves out
+    cells with weight is visibly different."""
+    torch.manual_seed(10 + ndim)
+    shape = (11,) * ndim
+    B = 6
+    agent = (torch.rand(B, ndim) * 11).double()
+    sigma = (torch.rand(B, ndim) * 1.5 + 0.3).double().requires_grad_()
+    corr = ((torch.rand(B, ndim * (ndim - 1) // 2) - 0.5) * 1.4).double().requires_grad_()
+    pts = cell_centres(shape).double()
+    expected = log_density(pts, agent, sigma, corr).exp().mean(dim=1).log()
+    logdet = torch.log(torch.linalg.det(covariance(sigma, corr)))
+    got = log_mean_density(agent, shape, sigma, corr).view(-1) - 0.5 * (logdet + ndim * math.log(2 * math.pi))
+    assert torch.allclose(got, expected, rtol=1e-10, atol=1e-10)
+    box = make_box(agent_cells(agent, shape), shape, 3)
+    assert torch.autograd.gradcheck(lambda s, c: log_mean_density(agent, shape, s, c), (sigma, corr))
+    assert torch.autograd.gradcheck(lambda s, c: log_mean_density(agent, shape, s, c, box), (sigma, corr))
+    small = make_box(agent_cells(agent, shape), shape, 0)  # the agent's cell alone
+    assert not torch.allclose(log_mean_density(agent, shape, sigma, corr, small),
+                              log_mean_density(agent, shape, sigma, corr), atol=1e-3)
+    with pytest.raises(ValueError, match="agent"):
+        log_mean_density(agent.clone().requires_grad_(), shape, sigma, corr)

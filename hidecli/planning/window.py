@@ -61,11 +61,11 @@ class WindowNet(nn.Module):
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``x`` (B, 2, *C) -> ``sigma`` (B, ndim), ``corr`` (B, n_rho) in (-0.99, 0.99)."""
         pool = F.max_pool2d if self.ndim == 2 else F.max_pool3d
-        x = x.contiguous(memory_format=torch.channels_last if self.ndim == 2 else torch.channels_last_3d)
-        h = pool(self.conv1(x), 2, ceil_mode=True).relu_()
+        h = x.contiguous(memory_format=torch.channels_last if self.ndim == 2 else torch.channels_last_3d)
+        h = pool(self.conv1(h), 2, ceil_mode=True).relu_()
         h = pool(self.conv2(h), 2, ceil_mode=True).relu_()
         if h[0, 0].numel() <= DENSE_CELLS:  # the default 5-cell crop: a 2 x 2 (x 2) image here
-            h = _global_max_dense_conv(self.conv3, h)
+            h = _dense_conv(self.conv3, h).amax(dim=1)
         else:
             h = self.conv3(h).flatten(2).amax(dim=2)
         h = F.relu(self.fc2(F.relu(self.fc1(h))))
@@ -79,7 +79,8 @@ class WindowNet(nn.Module):
 
 
 DENSE_CELLS = 8
-"""Images of at most this many cells (2 x 2, 2 x 2 x 2) go through :func:`_global_max_dense_conv`."""
+"""Images of at most this many cells (the last convolution's 2 x 2 (x 2) image) go through
+:func:`_dense_conv`."""
 
 
 def _tap_index(size: tuple[int, ...]) -> torch.Tensor:
@@ -98,13 +99,15 @@ def _tap_index(size: tuple[int, ...]) -> torch.Tensor:
 _TAPS: dict[tuple[int, ...], torch.Tensor] = {}
 
 
-def _global_max_dense_conv(conv: nn.Module, h: torch.Tensor) -> torch.Tensor:
-    """``conv(h).flatten(2).amax(2)`` for a tiny image (B, C_in, *size) as one matrix product.
+def _dense_conv(conv: nn.Module, h: torch.Tensor) -> torch.Tensor:
+    """A 3^ndim, padding-1 convolution of a tiny image ``h`` (B, C_in, *size) as one matrix product:
+    (B, cells, C_out), channels last.
 
     On a 2 x 2 image a padded 3 x 3 kernel touches each output through 4 of its 9 taps, but
     convolution routines still run all 9; the same linear map as a (cells * C_in, cells * C_out)
     matrix built from the kernel costs less than half, forward and backward. Same values and
-    gradients to float rounding (``tests/test_planning_window.py``).
+    gradients to float rounding (``tests/test_planning_window.py``). (On the 5 x 5 and 3 x 3 images
+    of the first two convolutions the matrices gain nothing over the convolution routines.)
     """
     B, c_in = h.shape[:2]
     size = tuple(h.shape[2:])
@@ -117,8 +120,7 @@ def _global_max_dense_conv(conv: nn.Module, h: torch.Tensor) -> torch.Tensor:
     k = torch.cat([k, k.new_zeros(c_out, c_in, 1)], 2).permute(2, 1, 0)        # (taps + 1, C_in, C_out)
     m = k[tap].permute(0, 2, 1, 3).reshape(cells * c_in, cells * c_out)      # rows (cell, C_in)
     x = h.movedim(1, -1).reshape(B, cells * c_in)                             # channels-last rows
-    out = torch.addmm(conv.bias.repeat(cells), x, m)                          # columns (cell, C_out)
-    return out.view(B, cells, c_out).amax(dim=1)
+    return torch.addmm(conv.bias.repeat(cells), x, m).view(B, cells, c_out)  # columns (cell, C_out)
 
 
 def _sigma_init_logit(sigma_max: float, sigma0: float = 0.7) -> float:
@@ -376,12 +378,88 @@ def log_mean_density(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.T
     """``log`` of the mean over the map's M cells of ``exp(-quad/2)`` (B, 1): the window's threshold.
 
     With a ``box`` (:func:`window_radii`) the cells outside it are left out of the sum, which changes
-    it by less than float32 resolution."""
-    lq = _lq_on(agent, shape, cholesky_factor(sigma, corr), box)
-    top = lq.detach().amax(dim=1, keepdim=True)
-    # clamped: exp underflowing into denormals is ~50x slower on CPU (it changes the sum by < 1e-30)
-    lse = top + torch.log(torch.exp((lq - top).clamp(min=-80.0)).sum(dim=1, keepdim=True))
-    return lse - math.log(_numel(shape))
+    it by less than float32 resolution. The sum runs in :class:`_LogSumExpQuad`; gradients reach
+    ``sigma`` and ``corr`` (not ``agent``, which must not require one)."""
+    if agent.requires_grad:
+        raise ValueError("log_mean_density: agent positions must not require a gradient")
+    B, ndim = agent.shape
+    if box is None:
+        d = [torch.arange(s, dtype=torch.float32) + 0.5 - agent[:, ax].unsqueeze(1) for ax, s in enumerate(shape)]
+    else:
+        d = [(box.origin[:, ax].unsqueeze(1) + torch.arange(L)).float() + 0.5 - agent[:, ax].unsqueeze(1)
+             for ax, L in enumerate(box.size)]
+    return _LogSumExpQuad.apply(precision(sigma, corr), *d) - math.log(_numel(shape))
+
+
+def precision(sigma: torch.Tensor, corr: torch.Tensor) -> torch.Tensor:
+    """``Sigma^-1`` (B, ndim, ndim) (:func:`covariance`)."""
+    if sigma.shape[1] == 2:  # closed form: Sigma = [[s0^2, r s0 s1], [r s0 s1, s1^2]]
+        r = corr[:, 0]
+        inv0, inv1 = 1.0 / sigma[:, 0], 1.0 / sigma[:, 1]
+        f = 1.0 / (1.0 - r * r)
+        off = -r * f * inv0 * inv1
+        return torch.stack([torch.stack([f * inv0 * inv0, off], 1), torch.stack([off, f * inv1 * inv1], 1)], 1)
+    C = cholesky_factor(sigma, corr)
+    n = C.shape[1]
+    c_inv = torch.linalg.solve_triangular(C, torch.eye(n).expand_as(C), upper=False)
+    return c_inv.transpose(1, 2) @ c_inv
+    return _LogSumExpQuad.apply(precision, *d) - math.log(_numel(shape))
+
+
+class _LogSumExpQuad(torch.autograd.Function):
+    """``log sum_cells exp(-d^T P d / 2)`` (B, 1) over a block of cells given by per-axis offsets
+    ``d_k`` (B, L_k) (cell centre minus agent), for precisions ``P`` (B, ndim, ndim).
+
+    One fused pass forward. Backward needs only the softmax-weighted second moments of the offsets,
+    ``d lse / d P = -E_p[d d^T] / 2`` (``p`` the cells' softmax), built from marginals of the block:
+    about 3x cheaper than autograd through the broadcast quadratic form.
+    """
+
+    @staticmethod
+    def forward(ctx, P, *d):
+        B, ndim = P.shape[0], len(d)
+        lq = None
+        for k in range(ndim):  # diagonal terms, broadcast per axis
+            t = (-0.5 * P[:, k, k].unsqueeze(1) * d[k] * d[k]).view(B, *_axis_view(k, d))
+            lq = t if lq is None else lq + t
+        if ndim == 2:  # the cross term as a batched outer product, added in place
+            lq = torch.addcmul(lq, (-P[:, 0, 1].unsqueeze(1) * d[0]).unsqueeze(2), d[1].unsqueeze(1))
+        else:
+            for k in range(ndim):
+                for m in range(k + 1, ndim):
+                    lq = lq + (-P[:, k, m].unsqueeze(1) * d[k]).view(B, *_axis_view(k, d)) * d[m].view(
+                        B, *_axis_view(m, d))
+        lq = lq.reshape(B, -1)
+        top = lq.amax(dim=1, keepdim=True)
+        # clamped: exp underflowing into denormals is ~50x slower on CPU (it changes the sum by < 1e-30)
+        e = lq.sub_(top).clamp_(min=-80.0).exp_()
+        total = e.sum(dim=1, keepdim=True)
+        ctx.save_for_backward(e, total, *d)
+        return top + torch.log(total)
+
+    @staticmethod
+    def backward(ctx, grad):
+        e, total, *d = ctx.saved_tensors
+        B, ndim = e.shape[0], len(d)
+        e = e.view(B, *[x.shape[1] for x in d])
+        g = (-0.5 * grad / total).view(B)  # d lse / d P = -E_p[d d^T] / 2, p = e / total
+        moments = e.new_empty(B, ndim, ndim)
+        for k in range(ndim):
+            rest = tuple(a + 1 for a in range(ndim) if a != k)
+            moments[:, k, k] = (e.sum(dim=rest) * d[k] * d[k]).sum(dim=1)
+            for m in range(k + 1, ndim):
+                rest2 = tuple(a + 1 for a in range(ndim) if a not in (k, m))
+                marg = e.sum(dim=rest2) if rest2 else e                     # (B, L_k, L_m)
+                cross = torch.bmm(marg, d[m].unsqueeze(2)).squeeze(2)       # (B, L_k)
+                moments[:, k, m] = moments[:, m, k] = (cross * d[k]).sum(dim=1)
+        return (g.view(B, 1, 1) * moments,) + (None,) * ndim
+
+
+def _axis_view(k: int, d) -> list[int]:
+    """Shape (without the batch) that lays axis ``k``'s offsets along axis ``k`` of the block."""
+    view = [1] * len(d)
+    view[k] = d[k].shape[1]
+    return view
 
 
 def window_scores(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tensor,
