@@ -114,13 +114,14 @@ class PlannerLearner:
         if fast:
             pairs = unique_pairs(maps, pair)
             N = int(pairs[0].numel())
-            free = maps[pairs[0], 0]  # occupancy per pair
+            pair_maps = maps[pairs[0], :2]  # occupancy and goal per pair, gathered once
+            free = pair_maps[:, 0]
             used = torch.zeros(N, dtype=torch.bool)
             used[pairs[1][live]] = True
             live_pairs = used.nonzero().squeeze(1)
             hint, w_t, inv_t = None, None, None
             if live_pairs.numel():
-                w_t, steps_t = target.pair_values(maps, pairs[0][live_pairs])
+                w_t, steps_t = target.pair_values(pair_maps if live_pairs.numel() == N else pair_maps[live_pairs])
                 inv_t = torch.full((N,), -1, dtype=torch.long)
                 inv_t[live_pairs] = torch.arange(live_pairs.numel())
                 inv_t = inv_t[pairs[1]]  # sample -> row of w_t (live samples only)
@@ -128,7 +129,7 @@ class PlannerLearner:
                 hint[live_pairs] = steps_t
             # only the values at cell(a) need a gradient
             inverse = pairs[1]
-            w, w_a = online.values_at(maps, pairs, inverse * _numel(shape) + a_flat, hint=hint)
+            w, w_a = online.values_at(pair_maps, inverse * _numel(shape) + a_flat, hint=hint)
         else:
             free = maps[:, 0]  # occupancy per sample
             with torch.no_grad():

@@ -225,22 +225,20 @@ class Planner(nn.Module):
         w = mvprop.propagate_reference(logp, goal, steps)
         return w, torch.arange(maps.shape[0])
 
-    def values_at(self, maps: torch.Tensor, pairs, at: torch.Tensor, hint=None):
-        """The fast path's values when only a few need a gradient: ``w`` (N, *S) per distinct pair
-        (``pairs``: a :func:`unique_pairs` result), without gradient, and ``w.view(-1)[at]`` with it
+    def values_at(self, pair_maps: torch.Tensor, at: torch.Tensor, hint=None):
+        """The fast path's values when only a few need a gradient, from the maps of the distinct pairs
+        ``pair_maps`` (N, C >= 2, *S): ``w`` (N, *S) without gradient, and ``w.view(-1)[at]`` with it
         (:func:`hidecli.planning.mvprop.propagate_at`; ``hint`` as for :meth:`log_values`)."""
-        occ, goal = self._split(maps)
-        reps = pairs[0]
-        logp = self.prop(occ[reps])
-        return mvprop.propagate_at(logp, goal[reps], at, self.config.K, self.config.converge, hint=hint)
+        occ, goal = self._split(pair_maps)
+        return mvprop.propagate_at(self.prop(occ), goal, at, self.config.K, self.config.converge, hint=hint)
 
     @torch.no_grad()
-    def pair_values(self, maps: torch.Tensor, reps: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Log values ``w`` (R, *S) of the pairs of samples ``reps`` (R,), without gradient, and about
-        how many steps each took (R,) (:func:`hidecli.planning.mvprop.propagate_values`)."""
-        occ, goal = self._split(maps)
-        logp = self.prop(occ[reps])
-        return mvprop.propagate_values(logp, goal[reps], self.config.K, self.config.converge)
+    def pair_values(self, pair_maps: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Log values ``w`` (R, *S) of the maps ``pair_maps`` (R, C >= 2, *S), one per distinct pair,
+        without gradient, and about how many steps each took (R,)
+        (:func:`hidecli.planning.mvprop.propagate_values`)."""
+        occ, goal = self._split(pair_maps)
+        return mvprop.propagate_values(self.prop(occ), goal, self.config.K, self.config.converge)
 
     def window_params(self, w_pairs: torch.Tensor, inverse: torch.Tensor, agent: torch.Tensor,
                       reuse: "WindowParams | None" = None) -> "WindowParams":
