@@ -257,3 +257,31 @@ def test_log_mean_density_fused_sum_has_exact_values_and_gradients(ndim):
                               log_mean_density(agent, shape, sigma, corr), atol=1e-3)
     with pytest.raises(ValueError, match="agent"):
         log_mean_density(agent.clone().requires_grad_(), shape, sigma, corr)
+
+
+@pytest.mark.parametrize("ndim, crop", [(2, 5), (2, 0), (3, 5), (3, 4)])
+def test_window_input_is_the_crop_of_values_relative_to_the_agent(ndim, crop):
+    """window_input, cell by cell: tanh(w - w_agent) on the crop around the agent's cell (-1 outside
+    the map and where both are unreachable) and the agent's one-hot."""
+    from hidecli.planning.window import window_input
+
+    torch.manual_seed(20 + ndim + crop)
+    shape = (7, 6, 5)[:ndim]
+    w = -torch.rand(3, *shape) * 4
+    w[w < -3.2] = float("-inf")
+    inverse = torch.tensor([0, 2, 1, 2, 0])
+    cell = torch.stack([torch.randint(0, s, (5,)) for s in shape], 1)
+    cell[0] = 0  # a corner: the crop leaves the map
+    x = window_input(w, inverse, cell, crop)
+    size = (crop,) * ndim if crop else shape
+    assert x.shape == (5, 2) + size
+    r = crop // 2
+    for b in range(5):
+        wa = float(w[(inverse[b],) + tuple(cell[b].tolist())])
+        for loc in np.ndindex(*size):
+            g = tuple(c - r + o for c, o in zip(cell[b].tolist(), loc)) if crop else loc
+            inside = all(0 <= gi < s for gi, s in zip(g, shape))
+            v = float(w[(inverse[b],) + g]) if inside else float("-inf")
+            expect = -1.0 if (v == float("-inf")) else math.tanh(v - wa)
+            assert x[(b, 0) + loc].item() == pytest.approx(expect, abs=1e-6)
+            assert x[(b, 1) + loc].item() == (1.0 if g == tuple(cell[b].tolist()) else 0.0)

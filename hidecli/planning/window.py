@@ -142,24 +142,22 @@ def window_input(w_pairs: torch.Tensor, inverse: torch.Tensor, agent_cell: torch
     shape = tuple(w_pairs.shape[1:])
     ndim = len(shape)
     w_pairs = w_pairs.detach()
-    wa = w_pairs.reshape(w_pairs.shape[0], -1)[inverse, flat_index(agent_cell, shape)].view(B, *([1] * ndim))
-    bshape = (B,) + (1,) * ndim
     if crop and crop > 0:
         r = crop // 2
-        padded = F.pad(w_pairs, (r, crop - 1 - r) * ndim, value=float("-inf"))
-        ar = torch.arange(crop)
-        idx = [agent_cell[:, ax].view(bshape) + ar.view(*([1] * (ax + 1)), crop, *([1] * (ndim - ax - 1)))
-               for ax in range(ndim)]
-        w_c = padded[(inverse.view(bshape), *idx)]
-        onehot = torch.zeros_like(w_c)
-        onehot[(slice(None),) + (r,) * ndim] = 1.0
+        win = F.pad(w_pairs, (r, crop - 1 - r) * ndim, value=float("-inf"))
+        for ax in range(ndim):
+            win = win.unfold(ax + 1, crop, 1)  # (N, *S, crop, ..., crop): the crop around every cell
+        w_c = win[(inverse,) + tuple(agent_cell[:, ax] for ax in range(ndim))]
+        wa = w_c[(slice(None),) + (r,) * ndim].reshape(B, *([1] * ndim))
+        x = w_c.new_zeros((B,) + w_c.shape[1:] + (2,))  # channels last: the CNN's memory layout
+        x[(slice(None),) + (r,) * ndim + (1,)] = 1.0
     else:
         w_c = w_pairs[inverse]
-        onehot = torch.zeros_like(w_c).reshape(B, -1)
-        onehot.scatter_(1, flat_index(agent_cell, shape).unsqueeze(1), 1.0)
-        onehot = onehot.view_as(w_c)
-    feat = torch.nan_to_num(torch.tanh(w_c - wa), nan=-1.0)  # nan: -inf - (-inf)
-    return torch.stack([feat, onehot], dim=-1).movedim(-1, 1)  # channels-last memory: the CNN's layout
+        wa = w_c.reshape(B, -1).gather(1, flat_index(agent_cell, shape).unsqueeze(1)).view(B, *([1] * ndim))
+        x = w_c.new_zeros((B,) + shape + (2,))
+        x.view(B, -1, 2)[torch.arange(B), flat_index(agent_cell, shape), 1] = 1.0
+    x[..., 0] = torch.nan_to_num(torch.tanh(w_c - wa), nan=-1.0)  # nan: -inf - (-inf)
+    return x.movedim(-1, 1)
 
 
 def flat_index(cell: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
