@@ -81,9 +81,9 @@ def describe(batch: dict) -> str:
             f"of {len(k_s)} at s, {len(np.unique(k_all))} of {len(k_all)} with s'")
 
 
-def measure(batch: dict, rounds: int, window: str) -> dict:
+def measure(batch: dict, rounds: int, window: str, crop: int = 5) -> dict:
     torch.manual_seed(0)
-    learner = PlannerLearner(Planner(PlannerConfig(K=35, converge=False, window=window)))
+    learner = PlannerLearner(Planner(PlannerConfig(K=35, converge=False, window=window, window_crop=crop)))
     fast_t, ref_t = [], []
     learner.update(batch, fast=True)   # warm-up (allocations, workspace)
     learner.update(batch, fast=False)
@@ -106,13 +106,15 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--batch", type=int, default=1024)
+    ap.add_argument("--window-crop", type=int, default=5,
+                    help="side of the value-map crop the window network sees (the planner's window_crop)")
     ap.add_argument("--training-episodes", type=int, default=20,
                     help="episodes of ball training behind the training batch (0: leave that batch out)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     rng = np.random.default_rng(0)
     print(f"planner update, batch {args.batch}, 24x24, K=35, torch {torch.__version__}, "
-          f"{args.threads} thread(s), {args.rounds} rounds (medians)")
+          f"{args.threads} thread(s), {args.rounds} rounds (medians), window crop {args.window_crop}")
     batches = {f"{pairs:5d} distinct pairs": random_batch(rng, args.batch, pairs) for pairs in (args.batch, 200)}
     hashed = {k: v for k, v in batches["  200 distinct pairs"].items() if k != "pair"}
     if args.training_episodes:
@@ -125,7 +127,7 @@ def main() -> None:
         if window == "learned":
             runs["  200 pairs, no ids (hashed)"] = hashed
         for name, batch in runs.items():
-            r = measure(batch, args.rounds, window)
+            r = measure(batch, args.rounds, window, args.window_crop)
             print(f"  {name}: fast {r['fast_ms']:7.1f} ms   reference {r['ref_ms']:7.1f} ms"
                   f"   speed-up {r['ratio']:5.1f}x (ratio of medians {r['ratio_of_medians']:.1f}x,"
                   f" of best rounds {r['ratio_of_best']:.1f}x)")

@@ -89,3 +89,19 @@ def test_the_stored_command_reproduces_the_run(tmp_path):
 
     ta, tb = final(a), final(b)
     assert set(ta) == set(tb) and all(torch.equal(ta[k], tb[k]) for k in ta)
+
+
+def test_planner_window_crop_reaches_the_planner_and_is_checked(tmp_path, capsys):
+    from hidecli.errors import HideError
+    from hidecli.training.config import HiDeTrainConfig
+    from hidecli.training.planner_level import make_planner_level
+
+    class Env:
+        map_shape = (6, 6)
+
+    assert make_planner_level(HiDeTrainConfig(planner_window_crop=3), Env()).planner.config.window_crop == 3
+    assert make_planner_level(HiDeTrainConfig(), Env()).planner.config.window_crop == 5
+    with pytest.raises(HideError, match="--planner-window-crop"):
+        HiDeTrainConfig(planner_window_crop=-1).validate()
+    assert main(["train", "hide", "--planner-window-crop", "-2", "--out", str(tmp_path / "v"), "--quiet"]) == 2
+    assert "--planner-window-crop -2" in capsys.readouterr().err and not (tmp_path / "v").exists()

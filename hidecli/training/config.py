@@ -137,6 +137,8 @@ class _PlannerParams(_CommonConfig):
     """Value propagation iterations (K)."""
     planner_window: str = "learned"
     """Attention window: 'learned' (HiDe), or a fixed '3', '5', '9' (ablations)."""
+    planner_window_crop: int = 5
+    """Side of the value-map crop the learned window's network sees (0: the whole map)."""
     planner_absolute: bool = False
     """Use absolute instead of relative positions (the HiDe-A ablation)."""
 
@@ -146,6 +148,8 @@ class _PlannerParams(_CommonConfig):
             raise HideError(f"--subgoal-test-prob {self.subgoal_test_prob}: must be in [0, 1]")
         if self.planner_window not in ("learned", "3", "5", "9"):
             raise HideError(f"--planner-window {self.planner_window}: 'learned', '3', '5' or '9'")
+        if self.planner_window_crop < 0:
+            raise HideError(f"--planner-window-crop {self.planner_window_crop}: must be >= 0")
 
 
 @dataclass

@@ -107,7 +107,8 @@ def make_planner_level(cfg, env) -> PlannerLevel:
     from hidecli.planning import Planner, PlannerConfig, PlannerLearner
 
     pc = PlannerConfig(ndim=len(env.map_shape), K=cfg.planner_k, window=cfg.planner_window,
-                       relative=not cfg.planner_absolute, horizon=cfg.horizon)
+                       window_crop=cfg.planner_window_crop, relative=not cfg.planner_absolute,
+                       horizon=cfg.horizon)
     planner = Planner(pc)
     learner = PlannerLearner(planner, gamma=cfg.gamma, tau=cfg.planner_tau, lr=cfg.planner_lr)
     return PlannerLevel(planner, learner)
