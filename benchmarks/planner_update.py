@@ -14,7 +14,9 @@ share the p-network, the window network and the loss code, and produce the same 
 
 Timings alternate fast / reference and report medians; the ratio is the median of the per-round
 ratios. It runs twice: with the learned window (its CNN, identical and equally costly in both paths, runs
-at s and s') and with a fixed 5 x 5 window, which isolates the value-propagation part. Run: ``.venv/bin/python benchmarks/planner_update.py [--threads 1] [--rounds 7]``.
+at s and s') and with a fixed 5 x 5 window, which isolates the value-propagation part. ``--window-crop``
+sets the crop the window network sees (the planner's ``window_crop``, default 5). Run:
+``.venv/bin/python benchmarks/planner_update.py [--threads 1] [--rounds 7] [--window-crop 5]``.
 """
 
 from __future__ import annotations

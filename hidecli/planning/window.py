@@ -12,7 +12,8 @@ global max pooling, two fully connected layers of 64 with ReLU, and a linear hea
   loss trains the window through the mask, not through its input.
 * Crop: only the neighbourhood matters for a window a few cells wide, and the crop makes the network's
   cost independent of the map size (a full 24 x 24 map costs ~6x more per update). ``crop=0`` feeds the
-  whole map (the paper's literal design; still any size thanks to the global pooling).
+  whole map (the paper's literal design; still any size thanks to the global pooling). A 3-cell crop
+  costs about half as much as the default 5; see docs/ARCHITECTURE.md for why 5 stays the default.
 * Covariance: ``Sigma = D R D``, ``D = diag(sigma)``, with the correlation matrix built through its
   Cholesky factor ``R = L L^T`` (rows of ``L`` have unit norm; a C-vine / partial-correlation
   parameterisation). In 2-D that is exactly ``rho = tanh(o)``. In 3-D the outputs are ``rho_12``,
