@@ -82,7 +82,7 @@ class PlannerLearner:
         for p in self.target.parameters():
             p.requires_grad_(False)
         self.gamma, self.tau, self.lr = float(gamma), float(tau), float(lr)
-        # fused: one kernel for all parameters (~4x faster than the per-tensor loop on CPU)
+        # fused: one kernel for all parameters, faster than the per-tensor loop on CPU
         self.optimizer = torch.optim.Adam(planner.parameters(), lr=lr, fused=True)
         self._online = list(planner.parameters())
         self._targets = list(self.target.parameters())

@@ -411,7 +411,7 @@ class _LogSumExpQuad(torch.autograd.Function):
 
     One fused pass forward. Backward needs only the softmax-weighted second moments of the offsets,
     ``d lse / d P = -E_p[d d^T] / 2`` (``p`` the cells' softmax), built from marginals of the block:
-    about 3x cheaper than autograd through the broadcast quadratic form.
+    cheaper than autograd through the broadcast quadratic form.
     """
 
     @staticmethod

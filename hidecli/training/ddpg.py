@@ -30,7 +30,7 @@ class DDPG:
         self.gamma = float(gamma)
         self.tau = float(tau)
         self.horizon = float(controller.config.horizon)
-        # fused: one kernel per step for all parameters (~4x faster than the per-tensor loop on CPU)
+        # fused: one kernel per step for all parameters, faster than the per-tensor loop on CPU
         self.actor_opt = torch.optim.Adam(controller.actor.parameters(), lr=lr, fused=True)
         self.critic_opt = torch.optim.Adam(controller.critic.parameters(), lr=lr, fused=True)
         self._online = list(controller.actor.parameters()) + list(controller.critic.parameters())
