@@ -51,6 +51,7 @@ key            shape / dtype       meaning
 from __future__ import annotations
 
 import copy
+import math
 
 import numpy as np
 import torch
@@ -60,13 +61,6 @@ from hidecli.planning.planner import Planner, agent_cells, unique_pairs
 from hidecli.planning.window import flat_index
 
 BATCH_KEYS = ("maps", "agent", "action", "reward", "next_agent", "done")
-
-
-def _numel(shape: tuple[int, ...]) -> int:
-    n = 1
-    for s in shape:
-        n *= s
-    return n
 
 
 def _t(x, dtype=torch.float32):
@@ -129,7 +123,7 @@ class PlannerLearner:
                 hint[live_pairs] = steps_t
             # only the values at cell(a) need a gradient
             inverse = pairs[1]
-            w, w_a = online.values_at(pair_maps, inverse * _numel(shape) + a_flat, hint=hint)
+            w, w_a = online.values_at(pair_maps, inverse * math.prod(shape) + a_flat, hint=hint)
         else:
             free = maps[:, 0]  # occupancy per sample
             with torch.no_grad():

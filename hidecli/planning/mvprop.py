@@ -236,7 +236,7 @@ def _forward_values(logp: torch.Tensor, goal: torch.Tensor, iterations: int, con
     N = logp.shape[0]
     S = tuple(logp.shape[1:])
     padS = tuple(s + 2 for s in S)
-    C, n = _chunking(N, _numel(padS))
+    C, n = _chunking(N, math.prod(padS))
     lp_in = logp.detach().float()
     order, check_from = None, [_CHECK_FROM] * C
     if hint is not None:
@@ -245,7 +245,7 @@ def _forward_values(logp: torch.Tensor, goal: torch.Tensor, iterations: int, con
         top = hint[order].tolist()
         check_from = [max(_CHECK_FROM, top[min(N, c * n + n) - 1] - _HINT_MARGIN) for c in range(C)]
     inner = tuple(slice(1, -1) for _ in range(ndim))
-    limit = max_iterations if max_iterations is not None else max(iterations, _numel(S))
+    limit = max_iterations if max_iterations is not None else max(iterations, math.prod(S))
     total = max(iterations, limit) if converge else iterations
     bufs = _scratch(padS + (n,), ndim)
     lpc = torch.zeros(S + (n,), dtype=torch.float32)  # one chunk's log p, channels-last (padding maps: 0)
@@ -323,13 +323,6 @@ def _forward_values(logp: torch.Tensor, goal: torch.Tensor, iterations: int, con
         else:
             est = est.clone()
     return w, hist, steps, n, est, order
-
-
-def _numel(S) -> int:
-    n = 1
-    for s in S:
-        n *= s
-    return n
 
 
 def count_iterations(logp: torch.Tensor, goal: torch.Tensor, iterations: int, converge: bool = True,
@@ -411,13 +404,13 @@ def _trace_back(hist: _History, logp, w, n_idx, cell, val, steps: list[int], n: 
     N = logp.shape[0]
     S = tuple(logp.shape[1:])
     ndim = len(S)
-    M = _numel(S)
+    M = math.prod(S)
     if n_idx.numel() == 0 or max(steps) == 0:
         return torch.zeros_like(logp)
     val = val.float()
     cur = w.reshape(N, M)[n_idx, cell]                               # final values at the start cells
     padS = tuple(s + 2 for s in S)
-    P = _numel(padS)
+    P = math.prod(padS)
     pstride = [1] * ndim
     for ax in range(ndim - 2, -1, -1):
         pstride[ax] = pstride[ax + 1] * padS[ax + 1]

@@ -249,16 +249,12 @@ def cell_centres(shape: tuple[int, ...]) -> torch.Tensor:
     return torch.stack(torch.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(shape))
 
 
-def _axis_offsets(agent: torch.Tensor, shape: tuple[int, ...]) -> list[torch.Tensor]:
-    """Per axis, cell centre minus agent coordinate, shaped to broadcast to (B, *S)."""
-    B, ndim = agent.shape
-    d = []
-    for ax, s in enumerate(shape):
-        view = [1] * ndim
-        view[ax] = s
-        c = torch.arange(s, dtype=torch.float32) + 0.5
-        d.append(c.view(1, *view) - agent[:, ax].view(B, *([1] * ndim)))
-    return d
+def _axis_offsets(agent: torch.Tensor, shape: tuple[int, ...], box: "Box | None" = None) -> list[torch.Tensor]:
+    """Per axis, cell centre minus agent coordinate over the map or over ``box``: (B, L_axis) each."""
+    if box is None:
+        return [torch.arange(s, dtype=torch.float32) + 0.5 - agent[:, ax].unsqueeze(1) for ax, s in enumerate(shape)]
+    return [(box.origin[:, ax].unsqueeze(1) + torch.arange(L)).float() + 0.5 - agent[:, ax].unsqueeze(1)
+            for ax, L in enumerate(box.size)]
 
 
 class Box(NamedTuple):
@@ -281,10 +277,7 @@ class Box(NamedTuple):
 
     @property
     def cells(self) -> int:
-        n = 1
-        for s in self.size:
-            n *= s
-        return n
+        return math.prod(self.size)
 
     def local(self, cell: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Global cells (B, ndim) -> (flat index in the box (B,), whether inside the box (B,))."""
@@ -341,7 +334,7 @@ def window_radii(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tenso
     so ``|d|^2 <= lambda_max * (quad_own + 2 log M)``.
     """
     with torch.no_grad():
-        log_m = math.log(_numel(shape))
+        log_m = math.log(math.prod(shape))
         C = cholesky_factor(sigma, corr)
         cov = C @ C.transpose(1, 2)
         if cov.shape[1] == 2:  # exact largest eigenvalue
@@ -355,21 +348,11 @@ def window_radii(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tenso
                      for cut in (log_m + 18.0, log_m))
 
 
-def _numel(shape: tuple[int, ...]) -> int:
-    M = 1
-    for s in shape:
-        M *= s
-    return M
-
-
 def _lq_on(agent: torch.Tensor, shape: tuple[int, ...], C: torch.Tensor, box: Box | None) -> torch.Tensor:
     """``-quad/2`` at the cell centres of the map or of ``box``: (B, cells)."""
-    B, ndim = agent.shape
-    if box is None:
-        d = _axis_offsets(agent, shape)
-    else:
-        d = [(c.float() + 0.5) - agent[:, ax].view(B, *([1] * ndim)) for ax, c in enumerate(box.coords)]
-    return _neg_half_quad(d, C).reshape(B, -1)
+    d = _axis_offsets(agent, shape, box)
+    d = [x.view(x.shape[0], *_axis_view(k, d)) for k, x in enumerate(d)]  # broadcast to (B, *block)
+    return _neg_half_quad(d, C).reshape(agent.shape[0], -1)
 
 
 def log_mean_density(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.Tensor,
@@ -381,13 +364,8 @@ def log_mean_density(agent: torch.Tensor, shape: tuple[int, ...], sigma: torch.T
     ``sigma`` and ``corr`` (not ``agent``, which must not require one)."""
     if agent.requires_grad:
         raise ValueError("log_mean_density: agent positions must not require a gradient")
-    B, ndim = agent.shape
-    if box is None:
-        d = [torch.arange(s, dtype=torch.float32) + 0.5 - agent[:, ax].unsqueeze(1) for ax, s in enumerate(shape)]
-    else:
-        d = [(box.origin[:, ax].unsqueeze(1) + torch.arange(L)).float() + 0.5 - agent[:, ax].unsqueeze(1)
-             for ax, L in enumerate(box.size)]
-    return _LogSumExpQuad.apply(precision(sigma, corr), *d) - math.log(_numel(shape))
+    d = _axis_offsets(agent, shape, box)
+    return _LogSumExpQuad.apply(precision(sigma, corr), *d) - math.log(math.prod(shape))
 
 
 def precision(sigma: torch.Tensor, corr: torch.Tensor) -> torch.Tensor:
@@ -402,7 +380,6 @@ def precision(sigma: torch.Tensor, corr: torch.Tensor) -> torch.Tensor:
     n = C.shape[1]
     c_inv = torch.linalg.solve_triangular(C, torch.eye(n).expand_as(C), upper=False)
     return c_inv.transpose(1, 2) @ c_inv
-    return _LogSumExpQuad.apply(precision, *d) - math.log(_numel(shape))
 
 
 class _LogSumExpQuad(torch.autograd.Function):
