@@ -65,16 +65,26 @@ def _same_config_version(meta, zoo_dir) -> int | None:
     from hidecli.zoo.artifact import read_meta
     from hidecli.zoo.zoo import layer_files
 
-    key = {k: v for k, v in meta.config.items() if k not in _NOT_CONFIG}
+    key = _config_key(meta.config)
     files = layer_files(meta.agent, meta.kind, zoo_dir)
     taken = {v for (v, s) in files if s == meta.seed}
     for (v, _), path in sorted(files.items()):
-        if v in taken:
-            continue
-        other = read_meta(path).config
-        if {k: x for k, x in other.items() if k not in _NOT_CONFIG} == key:
+        if v not in taken and _config_key(read_meta(path).config) == key:
             return v
     return None
+
+
+def _config_key(config: dict) -> dict:
+    """A stored training configuration with every field the layer's config omits filled with its default
+    (artifacts made before a field existed were trained with that default), less ``_NOT_CONFIG``."""
+    from hidecli.training.config import config_from_dict
+
+    try:
+        full = {"mode": config["mode"], **config_from_dict(config["mode"], {k: v for k, v in config.items()
+                                                                             if k != "mode"}).to_dict()}
+    except (HideError, KeyError, TypeError):  # not a configuration this version knows: compare as stored
+        full = config
+    return {k: v for k, v in full.items() if k not in _NOT_CONFIG}
 
 
 def export_run(run_dir: str | os.PathLike, which: str = "best", zoo_dir: str | os.PathLike | None = None,
