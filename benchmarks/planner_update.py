@@ -7,8 +7,8 @@ and 200 distinct pairs. Batches carry ``pair`` ids, as the training loop's do (t
 the distinct pairs); one more line times the 200-pair batch without them, when the learner hashes the
 maps to find the pairs. A third batch is drawn from a real training replay (20 episodes of HiDe on the
 ball, complex-training): positions repeat there, which the window network exploits (it runs once per
-distinct (pair, agent cell)); random positions, as in the synthetic batches, are its worst case. The fast path de-duplicates pairs and uses the custom propagation Function; the
-reference propagates every transition with plain autograd (``F.max_pool2d`` + ``torch.where``). Both
+distinct (pair, agent cell)); random positions, as in the synthetic batches, are its worst case. The
+fast path de-duplicates pairs and uses the custom propagation Function; the reference propagates every transition with plain autograd (``F.max_pool2d`` + ``torch.where``). Both
 share the p-network, the window network and the loss code, and produce the same gradients
 (``tests/test_planning_grad.py``).
 
