@@ -15,8 +15,8 @@ share the p-network, the window network and the loss code, and produce the same 
 Timings alternate fast / reference and report medians; the ratio is the median of the per-round
 ratios. It runs twice: with the learned window (its CNN, identical and equally costly in both paths, runs
 at s and s') and with a fixed 5 x 5 window, which isolates the value-propagation part. ``--window-crop``
-sets the crop the window network sees (the planner's ``window_crop``, default 5). Run:
-``.venv/bin/python benchmarks/planner_update.py [--threads 1] [--rounds 7] [--window-crop 5]``.
+sets the crop the window network sees (the planner's ``window_crop``; default: the planner's default).
+Run: ``.venv/bin/python benchmarks/planner_update.py [--threads 1] [--rounds 7] [--window-crop C]``.
 """
 
 from __future__ import annotations
@@ -83,7 +83,7 @@ def describe(batch: dict) -> str:
             f"of {len(k_s)} at s, {len(np.unique(k_all))} of {len(k_all)} with s'")
 
 
-def measure(batch: dict, rounds: int, window: str, crop: int = 5) -> dict:
+def measure(batch: dict, rounds: int, window: str, crop: int = PlannerConfig.window_crop) -> dict:
     torch.manual_seed(0)
     learner = PlannerLearner(Planner(PlannerConfig(K=35, converge=False, window=window, window_crop=crop)))
     fast_t, ref_t = [], []
@@ -108,7 +108,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--batch", type=int, default=1024)
-    ap.add_argument("--window-crop", type=int, default=5,
+    ap.add_argument("--window-crop", type=int, default=PlannerConfig.window_crop,
                     help="side of the value-map crop the window network sees (the planner's window_crop)")
     ap.add_argument("--training-episodes", type=int, default=20,
                     help="episodes of ball training behind the training batch (0: leave that batch out)")

@@ -115,7 +115,7 @@ def test_config_dict_round_trip_and_state_dict_is_plain_tensors():
     cfg = PlannerConfig(ndim=2, window="9", relative=False, horizon=25)
     d = cfg.to_dict()
     assert PlannerConfig.from_dict(d) == cfg
-    assert d["window_crop"] == 5
+    assert d["window_crop"] == 3
     with pytest.raises(HideError):
         PlannerConfig.from_dict({**d, "bogus": 1})
     with pytest.raises(HideError):

@@ -175,18 +175,18 @@ def test_dense_convolution_equals_the_convolution(ndim, size, c_in):
     assert not torch.allclose(_dense_conv(conv, h).movedim(1, 2).reshape(ref.shape), ref, atol=1e-3)
 
 
-@pytest.mark.parametrize("ndim", [2, 3])
-def test_window_network_equals_the_plain_convolutional_network(ndim):
+@pytest.mark.parametrize("ndim, crop", [(2, 5), (3, 5), (2, 3), (3, 3)])
+def test_window_network_equals_the_plain_convolutional_network(ndim, crop):
     from hidecli.planning.window import WindowNet
 
     torch.manual_seed(ndim)
-    net = WindowNet(ndim=ndim, crop=5).double()
+    net = WindowNet(ndim=ndim, crop=crop).double()
     with torch.no_grad():
         net.head.weight.mul_(10)  # outputs away from their initial constants
-    x = torch.randn(41, 2, *([5] * ndim), dtype=torch.float64)
-    x[:7, 0, 3:] = -1.0  # part of the crop outside the map: equal inputs, ties in the pooling
+    x = torch.randn(41, 2, *([crop] * ndim), dtype=torch.float64)
+    x[:7, 0, crop // 2 + 1:] = -1.0  # part of the crop outside the map: equal inputs, ties in the pooling
     x[:, 1] = 0
-    x[(slice(None), 1) + (2,) * ndim] = 1.0  # the agent's one-hot at the crop's centre
+    x[(slice(None), 1) + (crop // 2,) * ndim] = 1.0  # the agent's one-hot at the crop's centre
     params = list(net.parameters())
     fast, ref = net(x), _plain_window_net(net, x)
     up = [torch.randn_like(t) for t in ref]
@@ -212,7 +212,7 @@ def test_window_network_runs_once_per_pair_and_cell_with_the_same_outputs_and_gr
     p = planner.window_params(w, inverse, agent)
     distinct = len(set(zip(inverse.tolist(), [tuple(c) for c in agent.floor().long().tolist()])))
     assert calls == [distinct] and distinct < B
-    s_ref, c_ref = planner.window_net(window_input(w, inverse, agent_cells(agent, shape), 5))
+    s_ref, c_ref = planner.window_net(window_input(w, inverse, agent_cells(agent, shape), planner.config.window_crop))
     assert torch.allclose(p.sigma, s_ref, atol=1e-6) and torch.allclose(p.corr, c_ref, atol=1e-6)
     up_s, up_c = torch.randn_like(s_ref), torch.randn_like(c_ref)
     params = list(planner.window_net.parameters())

@@ -100,7 +100,11 @@ def test_planner_window_crop_reaches_the_planner_and_is_checked(tmp_path, capsys
         map_shape = (6, 6)
 
     assert make_planner_level(HiDeTrainConfig(planner_window_crop=3), Env()).planner.config.window_crop == 3
-    assert make_planner_level(HiDeTrainConfig(), Env()).planner.config.window_crop == 5
+    assert make_planner_level(HiDeTrainConfig(), Env()).planner.config.window_crop == 3
+    # a run saved before the option existed trained (and resumes with) a 5-cell crop
+    old = {k: v for k, v in HiDeTrainConfig().to_dict().items() if k != "planner_window_crop"}
+    assert HiDeTrainConfig.from_dict(old).planner_window_crop == 5
+    assert HiDeTrainConfig.from_dict(HiDeTrainConfig().to_dict()).planner_window_crop == 3
     with pytest.raises(HideError, match="--planner-window-crop"):
         HiDeTrainConfig(planner_window_crop=-1).validate()
     assert main(["train", "hide", "--planner-window-crop", "-2", "--out", str(tmp_path / "v"), "--quiet"]) == 2

@@ -67,8 +67,9 @@ class PlannerConfig:
     """Subgoals relative to the agent (HiDe); False returns absolute cell centres (HiDe-A)."""
     horizon: int = 40
     """H: the subgoal horizon; Q = H * masked value, in [-H, 0]."""
-    window_crop: int = 5
-    """Side of the value-map crop the window network sees (0: the whole map)."""
+    window_crop: int = 3
+    """Side of the value-map crop the window network sees (0: the whole map). Planners saved before
+    this default was 3 record their own (5)."""
     sigma_max: float = 2.0
     """Upper bound of the learned window's standard deviations, in map cells (window radius ~5 cells on 24 x 24)."""
     mask_temperature: float = 1.0

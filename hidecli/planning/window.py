@@ -12,8 +12,8 @@ global max pooling, two fully connected layers of 64 with ReLU, and a linear hea
   loss trains the window through the mask, not through its input.
 * Crop: only the neighbourhood matters for a window a few cells wide, and the crop makes the network's
   cost independent of the map size (a full 24 x 24 map costs ~6x more per update). ``crop=0`` feeds the
-  whole map (the paper's literal design; still any size thanks to the global pooling). A 3-cell crop
-  costs about half as much as the default 5; see docs/ARCHITECTURE.md for why 5 stays the default.
+  whole map (the paper's literal design; still any size thanks to the global pooling). The default is
+  3 cells, about half the cost of 5 and no worse on the HiDe-ball comparison in docs/ARCHITECTURE.md.
 * Covariance: ``Sigma = D R D``, ``D = diag(sigma)``, with the correlation matrix built through its
   Cholesky factor ``R = L L^T`` (rows of ``L`` have unit norm; a C-vine / partial-correlation
   parameterisation). In 2-D that is exactly ``rho = tanh(o)``. In 3-D the outputs are ``rho_12``,
@@ -39,7 +39,7 @@ RHO_MAX = 0.99
 class WindowNet(nn.Module):
     """Predicts the Gaussian window's scales and correlations from a cropped value map."""
 
-    def __init__(self, ndim: int = 2, crop: int = 5, channels: int = 32, hidden: int = 64,
+    def __init__(self, ndim: int = 2, crop: int = 3, channels: int = 32, hidden: int = 64,
                  sigma_max: float = 2.0):
         super().__init__()
         self.sigma_max = float(sigma_max)
@@ -64,8 +64,8 @@ class WindowNet(nn.Module):
         pool = F.max_pool2d if self.ndim == 2 else F.max_pool3d
         h = x.contiguous(memory_format=torch.channels_last if self.ndim == 2 else torch.channels_last_3d)
         h = pool(self.conv1(h), 2, ceil_mode=True).relu_()
-        h = pool(self.conv2(h), 2, ceil_mode=True).relu_()
-        if h[0, 0].numel() <= DENSE_CELLS:  # the default 5-cell crop: a 2 x 2 (x 2) image here
+        h = pool(_conv(self.conv2, h), 2, ceil_mode=True).relu_()
+        if h[0, 0].numel() <= DENSE_CELLS:  # small crops: a 1- to 2 x 2 (x 2)-cell image here
             h = _dense_conv(self.conv3, h).amax(dim=1)
         else:
             h = self.conv3(h).flatten(2).amax(dim=2)
@@ -122,6 +122,15 @@ def _dense_conv(conv: nn.Module, h: torch.Tensor) -> torch.Tensor:
     m = k[tap].permute(0, 2, 1, 3).reshape(cells * c_in, cells * c_out)      # rows (cell, C_in)
     x = h.movedim(1, -1).reshape(B, cells * c_in)                             # channels-last rows
     return torch.addmm(conv.bias.repeat(cells), x, m).view(B, cells, c_out)  # columns (cell, C_out)
+
+
+def _conv(conv: nn.Module, h: torch.Tensor) -> torch.Tensor:
+    """``conv(h)`` (B, C_out, *size), channels-last memory; images of at most :data:`DENSE_CELLS` cells
+    (the second convolution's 2 x 2 (x 2) image with a 3-cell crop) through :func:`_dense_conv`."""
+    size = tuple(h.shape[2:])
+    if math.prod(size) > DENSE_CELLS:
+        return conv(h)
+    return _dense_conv(conv, h).view(h.shape[0], *size, conv.out_channels).movedim(-1, 1)
 
 
 def _sigma_init_logit(sigma_max: float, sigma0: float = 0.7) -> float:

@@ -137,10 +137,15 @@ class _PlannerParams(_CommonConfig):
     """Value propagation iterations (K)."""
     planner_window: str = "learned"
     """Attention window: 'learned' (HiDe), or a fixed '3', '5', '9' (ablations)."""
-    planner_window_crop: int = 5
+    planner_window_crop: int = 3
     """Side of the value-map crop the learned window's network sees (0: the whole map)."""
     planner_absolute: bool = False
     """Use absolute instead of relative positions (the HiDe-A ablation)."""
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]):
+        # runs and layers saved before the field existed trained a 5-cell crop, the default then
+        return super().from_dict({"planner_window_crop": 5, **d})
 
     def validate(self) -> None:
         super().validate()
