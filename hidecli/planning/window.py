@@ -13,7 +13,7 @@ global max pooling, two fully connected layers of 64 with ReLU, and a linear hea
 * Crop: only the neighbourhood matters for a window a few cells wide, and the crop makes the network's
   cost independent of the map size (a full 24 x 24 map costs ~6x more per update). ``crop=0`` feeds the
   whole map (the paper's literal design; still any size thanks to the global pooling). The default is
-  3 cells, about half the cost of 5 and no worse on the HiDe-ball comparison in docs/ARCHITECTURE.md.
+  3 cells: cheaper than 5 and no worse on the HiDe-ball comparison in docs/ARCHITECTURE.md.
 * Covariance: ``Sigma = D R D``, ``D = diag(sigma)``, with the correlation matrix built through its
   Cholesky factor ``R = L L^T`` (rows of ``L`` have unit norm; a C-vine / partial-correlation
   parameterisation). In 2-D that is exactly ``rho = tanh(o)``. In 3-D the outputs are ``rho_12``,
